@@ -1,0 +1,26 @@
+# Small fixed-wing UAV (25 m/s) with four intruders at once: head-on, from the left, from the right
+# and descending from ahead, all converging on the own path between 12 s and 22 s.
+name: uav-multi-25
+origin: {lat_deg: 47.3977, lon_deg: 8.5456, alt_m: 488.0}
+sim: {dt_s: 0.01, duration_s: 60.0, telemetry_hz: 50, adsb_hz: 2, lockstep: true, offboard_timeout_s: 1.0}
+vehicle:
+  initial: {position_ned_m: [0, 0, -200], roll_deg: 0, pitch_deg: 0, yaw_deg: 90, speed_mps: 25}
+  radius_m: 1.5
+  limits:
+    accel_mps2: [-3, 3]
+    roll_rate_dps: [-60, 60]
+    pitch_rate_dps: [-20, 20]
+    speed_mps: [15, 35]
+    bank_deg: 45
+    pitch_deg: 25
+    altitude_m: [30, 400]
+  thrust: {trim: 0.45, accel_at_zero_mps2: -3, accel_at_full_mps2: 3}
+mission:
+  speed_mps: 25
+  waypoints_ned_m: [[0, 0, -200], [0, 5000, -200]]
+traffic:
+  - {icao: 0xB30001, callsign: MULTI1, position_ned_m: [0, 600, -200.5], velocity_ned_mps: [0, -25, 0], radius_m: 15}
+  - {icao: 0xB30002, callsign: MULTI2, position_ned_m: [-300, 350, -200], velocity_ned_mps: [20, 0, 0], radius_m: 15}
+  - {icao: 0xB30003, callsign: MULTI3, position_ned_m: [396, 550, -201], velocity_ned_mps: [-18, 0, 0], radius_m: 15}
+  - {icao: 0xB30004, callsign: MULTI4, position_ned_m: [1, 800, -320], velocity_ned_mps: [0, -10, 6], radius_m: 15}
+rta: {filter: c3bf, gamma: 1.0, lambda: 1.0e-4, margin_m: 13.5, traffic_radius_m: 15, weights: [1, 1, 1], slack_weight: 1.0e+6, horizon_s: 30, stale_after_s: 0.5, track_timeout_s: 5.0}

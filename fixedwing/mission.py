@@ -1,0 +1,546 @@
+"""The mission file: one YAML document read by both the daemon and the mock autopilot.
+
+DESIGN.md section 7 is the contract; ``examples/mission.yaml`` shows every key. Each
+default is stated once, on the field that owns it. Loading rejects unknown keys,
+wrong types and impossible values with a :class:`~fixedwing.errors.ConfigError`
+that names the file, the key path and what was expected.
+
+Angles are degrees in YAML and radians in the code; the accessors that convert
+(``*_rad``) live on the sections that own the degree-valued keys.
+"""
+
+import difflib
+import math
+import re
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+)
+
+from fixedwing.errors import ConfigError
+
+__all__ = [
+    "FILTER_NAMES",
+    "Mission",
+    "Origin",
+    "Sim",
+    "InitialState",
+    "Limits",
+    "Thrust",
+    "Vehicle",
+    "MissionPlan",
+    "TrafficAircraft",
+    "SphereObstacle",
+    "CylinderObstacle",
+    "RTA",
+    "Mavlink",
+    "load_mission",
+    "parse_mission",
+]
+
+FILTER_NAMES = ("none", "c3bf", "c3bf-backstep", "c3bf-backstep-nominal", "molnar")
+
+_NUMBER_TEXT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def _number(value: Any) -> Any:
+    """Accept ints, floats and numeric strings; PyYAML reads ``1e6`` as the string '1e6'."""
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number, found the boolean {value}")
+    if isinstance(value, str):
+        if _NUMBER_TEXT.fullmatch(value.strip()):
+            return float(value)
+        raise ValueError(f"expected a number, found the text {value!r}")
+    return value
+
+
+def _integer(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError(f"expected an integer, found the boolean {value}")
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            return int(text, 0)
+        except ValueError:
+            pass
+        if _NUMBER_TEXT.fullmatch(text) and float(text).is_integer():
+            return int(float(text))
+        raise ValueError(f"expected an integer, found the text {value!r}")
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def _increasing(pair: tuple[float, float]) -> tuple[float, float]:
+    if not pair[0] < pair[1]:
+        raise ValueError(f"expected [min, max] with min < max, found [{pair[0]}, {pair[1]}]")
+    return pair
+
+
+Number = Annotated[float, BeforeValidator(_number)]
+Integer = Annotated[int, BeforeValidator(_integer)]
+Positive = Annotated[float, BeforeValidator(_number), Field(gt=0)]
+NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0)]
+Vector3 = tuple[Number, Number, Number]
+Vector2 = tuple[Number, Number]
+Interval = Annotated[tuple[Number, Number], AfterValidator(_increasing)]
+
+
+class _Section(BaseModel):
+    """Base of every section: unknown keys and non-finite numbers are errors."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
+    )
+
+
+class Origin(_Section):
+    """Geodetic origin of the local NED frame."""
+
+    lat_deg: Annotated[float, BeforeValidator(_number), Field(ge=-90, le=90)]
+    lon_deg: Annotated[float, BeforeValidator(_number), Field(ge=-180, le=180)]
+    alt_m: Number = Field(description="metres above mean sea level")
+
+
+class Sim(_Section):
+    """Mock-autopilot settings: physics step, duration, message rates, lockstep."""
+
+    dt_s: Annotated[Positive, Field(le=1.0)] = 0.01
+    duration_s: Positive = 50.0
+    telemetry_hz: Positive = 50.0
+    adsb_hz: Positive = 2.0
+    lockstep: bool = True
+    offboard_timeout_s: Positive = 1.0
+    lockstep_timeout_s: Positive = Field(
+        1.0, description="wall-clock wait for the RTA's answer to one lockstep step"
+    )
+
+    @property
+    def control_period_steps(self) -> int:
+        """Physics steps per telemetry and setpoint period."""
+        return max(1, round(1.0 / (self.telemetry_hz * self.dt_s)))
+
+    @property
+    def control_period_s(self) -> float:
+        """Seconds between two setpoints (a whole number of physics steps)."""
+        return self.control_period_steps * self.dt_s
+
+
+class InitialState(_Section):
+    """Own aircraft at t = 0."""
+
+    position_ned_m: Vector3
+    roll_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = 0.0
+    pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = 0.0
+    yaw_deg: Number = 0.0
+    speed_mps: Positive
+
+
+class Limits(_Section):
+    """Actuator limits (applied by the autopilot) and the flight envelope (kept by the RTA)."""
+
+    accel_mps2: Interval = (-10.0, 10.0)
+    roll_rate_dps: Interval = (-90.0, 90.0)
+    pitch_rate_dps: Interval = (-30.0, 30.0)
+    speed_mps: Interval = (90.0, 250.0)
+    bank_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = 60.0
+    pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = 30.0
+    altitude_m: Interval = Field(
+        (100.0, 6000.0), description="floor and ceiling, metres above the origin"
+    )
+
+    @property
+    def input_min(self) -> tuple[float, float, float]:
+        """Lower bounds of ``u = [A_T, P, Q]`` (m/s^2, rad/s, rad/s)."""
+        return (
+            self.accel_mps2[0],
+            math.radians(self.roll_rate_dps[0]),
+            math.radians(self.pitch_rate_dps[0]),
+        )
+
+    @property
+    def input_max(self) -> tuple[float, float, float]:
+        """Upper bounds of ``u = [A_T, P, Q]`` (m/s^2, rad/s, rad/s)."""
+        return (
+            self.accel_mps2[1],
+            math.radians(self.roll_rate_dps[1]),
+            math.radians(self.pitch_rate_dps[1]),
+        )
+
+
+class Thrust(_Section):
+    """Thrust map of DESIGN.md section 6."""
+
+    trim: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=1)] = 0.5
+    accel_at_zero_mps2: Annotated[float, BeforeValidator(_number), Field(lt=0)] = -10.0
+    accel_at_full_mps2: Annotated[float, BeforeValidator(_number), Field(gt=0)] = 10.0
+
+
+class Vehicle(_Section):
+    """The own aircraft."""
+
+    initial: InitialState
+    radius_m: NonNegative = 10.0
+    limits: Limits = Limits()
+    thrust: Thrust = Thrust()
+
+
+class MissionPlan(_Section):
+    """The desired path: waypoints flown at a constant speed."""
+
+    speed_mps: Positive
+    waypoints_ned_m: Annotated[list[Vector3], Field(min_length=2)]
+
+
+class TrafficAircraft(_Section):
+    """An aircraft flying at constant velocity, broadcast by the autopilot as ADS-B."""
+
+    icao: Annotated[int, BeforeValidator(_integer), Field(ge=0, le=0xFFFFFF)]
+    callsign: Annotated[str, Field(max_length=8, pattern=r"^[A-Za-z0-9 ]*$")] = ""
+    position_ned_m: Vector3 = Field(description="position at t = 0")
+    velocity_ned_mps: Vector3 = (0.0, 0.0, 0.0)
+    radius_m: Positive = 60.0
+
+
+class SphereObstacle(_Section):
+    """A static sphere known from the map."""
+
+    kind: Literal["sphere"]
+    center_ned_m: Vector3
+    radius_m: Positive
+
+
+class CylinderObstacle(_Section):
+    """A static vertical cylinder (tower, pillar) from the ground up to ``top_m``."""
+
+    kind: Literal["cylinder"]
+    center_ne_m: Vector2
+    radius_m: Positive
+    top_m: Number = Field(description="metres above the origin")
+
+
+Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
+
+
+class RTA(_Section):
+    """Safety-filter and daemon settings."""
+
+    filter: Literal["none", "c3bf", "c3bf-backstep", "c3bf-backstep-nominal", "molnar"] = "c3bf"
+    gamma: Positive = 1.0
+    lambda_: Positive = Field(1.0e-4, alias="lambda")
+    margin_m: NonNegative = 30.0
+    traffic_radius_m: NonNegative = 60.0
+    weights: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)
+    slack_weight: Positive = 1.0e6
+    horizon_s: Positive = 60.0
+    stale_after_s: Positive = 0.5
+    track_timeout_s: Positive = 5.0
+    molnar_lookahead_s: Positive = Field(10.0, description="T of the Molnar et al. barrier")
+    molnar_mu: Positive = Field(1.0e-3, description="backstepping scale mu_e of Molnar")
+    altitude_lookahead_s: Positive = Field(
+        10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
+    )
+    max_tracks: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=100_000)] = 1000
+    max_barriers: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=1024)] = 64
+
+
+class Mavlink(_Section):
+    """Endpoints, identities and signing."""
+
+    autopilot_url: str = "udpin:127.0.0.1:14560"
+    rta_url: str = "udpout:127.0.0.1:14560"
+    system_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = 1
+    autopilot_component_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = 1
+    rta_component_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = 191
+    signing_key_file: str | None = None
+
+
+class Mission(_Section):
+    """A whole mission file."""
+
+    name: Annotated[str, Field(min_length=1)]
+    origin: Origin
+    sim: Sim = Sim()
+    vehicle: Vehicle
+    mission: MissionPlan
+    traffic: list[TrafficAircraft] = []
+    obstacles: list[Obstacle] = []
+    rta: RTA = RTA()
+    mavlink: Mavlink = Mavlink()
+    source: Path | None = Field(None, exclude=True, description="the file it was read from")
+
+    def with_filter(self, name: str) -> "Mission":
+        """The same mission with ``rta.filter`` replaced (the ``--filter`` option)."""
+        if name not in FILTER_NAMES:
+            raise ConfigError(f"unknown filter {name!r}; expected one of {', '.join(FILTER_NAMES)}")
+        return self.model_copy(update={"rta": self.rta.model_copy(update={"filter": name})})
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys instead of keeping the last one silently."""
+
+
+def _mapping_without_duplicates(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
+    seen: dict[Any, Any] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node)
+        if key in seen:
+            mark = key_node.start_mark
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (line {mark.line + 1})", mark
+            )
+        seen[key] = True
+    return loader.construct_mapping(node)
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates
+)
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read, validate and cross-check a mission file.
+
+    Raises
+    ------
+    ConfigError
+        The file cannot be read, is not YAML, or breaks the contract; the message
+        lists every problem with its key path.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the mission file: {exc.strerror}") from exc
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    return parse_mission(data, source=path)
+
+
+def parse_mission(data: Any, source: str | Path = "<mission>") -> Mission:
+    """Validate an already-parsed mission document (see :func:`load_mission`)."""
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"{source}: expected a mapping of sections at the top level, "
+            f"found {type(data).__name__}"
+        )
+    data = dict(data)
+    data.setdefault("name", Path(str(source)).stem)
+    try:
+        mission = Mission.model_validate(data)
+    except ValidationError as exc:
+        lines = [_describe(error) for error in exc.errors()]
+        raise ConfigError(f"{source}: invalid mission file:\n  " + "\n  ".join(lines)) from exc
+    problems = _cross_check(mission)
+    if problems:
+        lines = [f"{key}: {message}" for key, message in problems]
+        raise ConfigError(f"{source}: invalid mission file:\n  " + "\n  ".join(lines))
+    return mission.model_copy(update={"source": Path(str(source))})
+
+
+def _cross_check(m: Mission) -> list[tuple[str, str]]:
+    """Consistency rules that span several keys; each names the key that must change."""
+    problems: list[tuple[str, str]] = []
+    limits = m.vehicle.limits
+    v_lo, v_hi = limits.speed_mps
+    if not v_lo <= m.vehicle.initial.speed_mps <= v_hi:
+        problems.append(
+            (
+                "vehicle.initial.speed_mps",
+                f"expected a speed within vehicle.limits.speed_mps [{v_lo}, {v_hi}], "
+                f"found {m.vehicle.initial.speed_mps}",
+            )
+        )
+    if not v_lo <= m.mission.speed_mps <= v_hi:
+        problems.append(
+            (
+                "mission.speed_mps",
+                f"expected a speed within vehicle.limits.speed_mps [{v_lo}, {v_hi}], "
+                f"found {m.mission.speed_mps}",
+            )
+        )
+    floor, ceiling = limits.altitude_m
+    altitude = -m.vehicle.initial.position_ned_m[2]
+    if not floor <= altitude <= ceiling:
+        problems.append(
+            (
+                "vehicle.initial.position_ned_m",
+                f"expected an altitude (-d) within vehicle.limits.altitude_m "
+                f"[{floor}, {ceiling}], found {altitude}",
+            )
+        )
+    if abs(m.vehicle.initial.roll_deg) > limits.bank_deg:
+        problems.append(
+            (
+                "vehicle.initial.roll_deg",
+                f"expected |roll| <= vehicle.limits.bank_deg = {limits.bank_deg}",
+            )
+        )
+    if abs(m.vehicle.initial.pitch_deg) > limits.pitch_deg:
+        problems.append(
+            (
+                "vehicle.initial.pitch_deg",
+                f"expected |pitch| <= vehicle.limits.pitch_deg = {limits.pitch_deg}",
+            )
+        )
+    for name, (lo, hi) in (
+        ("accel_mps2", limits.accel_mps2),
+        ("roll_rate_dps", limits.roll_rate_dps),
+        ("pitch_rate_dps", limits.pitch_rate_dps),
+    ):
+        if not lo <= 0.0 <= hi:
+            problems.append(
+                (f"vehicle.limits.{name}", f"expected a range that contains 0, found [{lo}, {hi}]")
+            )
+    waypoints = m.mission.waypoints_ned_m
+    for i, (a, b) in enumerate(zip(waypoints, waypoints[1:], strict=False)):
+        if a == b:
+            problems.append(
+                (
+                    f"mission.waypoints_ned_m[{i + 1}]",
+                    "expected a waypoint distinct from the one before",
+                )
+            )
+    seen: dict[int, int] = {}
+    for i, aircraft in enumerate(m.traffic):
+        if aircraft.icao in seen:
+            first = seen[aircraft.icao]
+            problems.append(
+                (
+                    f"traffic[{i}].icao",
+                    f"duplicate ICAO address 0x{aircraft.icao:06X} (also traffic[{first}])",
+                )
+            )
+        seen.setdefault(aircraft.icao, i)
+    steps = 1.0 / (m.sim.telemetry_hz * m.sim.dt_s)
+    if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
+        problems.append(
+            (
+                "sim.telemetry_hz",
+                f"expected a rate whose period is a whole number of sim.dt_s = {m.sim.dt_s} s, "
+                f"found {m.sim.telemetry_hz} Hz",
+            )
+        )
+    ids = m.mavlink
+    if ids.rta_component_id == ids.autopilot_component_id:
+        problems.append(
+            ("mavlink.rta_component_id", "expected a component id different from the autopilot's")
+        )
+    return problems
+
+
+_BOUND_WORDS = {
+    "greater_than": ">",
+    "greater_than_equal": ">=",
+    "less_than": "<",
+    "less_than_equal": "<=",
+}
+
+
+def _describe(error: dict) -> str:
+    """One line for one pydantic error: key path, what was expected, what was found."""
+    loc = tuple(error["loc"])
+    kind = error["type"]
+    path, _ = _walk(loc)
+    found = error.get("input")
+    if kind == "extra_forbidden":
+        _, parent = _walk(loc[:-1])
+        valid = _keys_of(parent)
+        key = str(loc[-1])
+        hint = difflib.get_close_matches(key, valid, n=1)
+        text = f"unknown key {key!r}"
+        if hint:
+            text += f" (did you mean {hint[0]!r}?)"
+        return f"{path}: {text}; valid keys here: {', '.join(valid)}"
+    if kind == "missing":
+        if loc and isinstance(loc[-1], int):
+            return f"{path}: item is missing (too few values in this list)"
+        return f"{path}: required key is missing"
+    ctx = error.get("ctx") or {}
+    if kind in _BOUND_WORDS:
+        bound = next(iter(ctx.values()), "?")
+        return f"{path}: expected a value {_BOUND_WORDS[kind]} {bound}, found {found!r}"
+    if kind in ("too_short", "too_long"):
+        bound = ctx.get("min_length", ctx.get("max_length"))
+        word = "at least" if kind == "too_short" else "at most"
+        return f"{path}: expected {word} {bound} items, found {ctx.get('actual_length')}"
+    if kind == "union_tag_invalid":
+        return f"{path}.kind: expected one of {ctx['expected_tags']}, found {ctx['tag']!r}"
+    if kind == "union_tag_not_found":
+        return f"{path}.kind: required key is missing (it selects the kind of object)"
+    message = error["msg"].removeprefix("Value error, ")
+    if kind == "value_error":
+        return f"{path}: {message}"
+    message = message.replace("Input should be", "expected", 1)
+    return f"{path}: {message}; found {found!r}"
+
+
+def _walk(loc: tuple) -> tuple[str, Any]:
+    """Render a pydantic location as ``a.b[2].c`` and find the schema type it points at.
+
+    Pydantic puts the tag of a discriminated union (``'sphere'``) into the location;
+    it is not a key of the file, so it is dropped from the path.
+    """
+    annotation: Any = Mission
+    text = ""
+    for part in loc:
+        annotation = _unwrap(annotation)
+        if _is_union(annotation):
+            members = [_unwrap(a) for a in typing.get_args(annotation)]
+            tagged = [m for m in members if isinstance(m, type) and _tag(m) == part]
+            if tagged:
+                annotation = tagged[0]
+                continue
+        if isinstance(part, int):
+            text += f"[{part}]"
+            args = typing.get_args(annotation)
+            annotation = args[0] if typing.get_origin(annotation) is list and args else Any
+        else:
+            text += f".{part}" if text else str(part)
+            annotation = _field_annotation(annotation, str(part))
+    return text or "<top level>", _unwrap(annotation)
+
+
+def _keys_of(annotation: Any) -> list[str]:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [f.alias or name for name, f in annotation.model_fields.items() if name != "source"]
+    return []
+
+
+def _field_annotation(model: Any, key: str) -> Any:
+    model = _unwrap(model)
+    if isinstance(model, type) and issubclass(model, BaseModel):
+        for name, info in model.model_fields.items():
+            if key in (name, info.alias):
+                return info.annotation
+    return Any
+
+
+def _unwrap(annotation: Any) -> Any:
+    while typing.get_origin(annotation) is Annotated:
+        annotation = typing.get_args(annotation)[0]
+    return annotation
+
+
+def _is_union(annotation: Any) -> bool:
+    return typing.get_origin(annotation) in (Union, types.UnionType)
+
+
+def _tag(model: type) -> Any:
+    field = model.model_fields.get("kind")
+    if field is None:
+        return None
+    args = typing.get_args(field.annotation)
+    return args[0] if args else None

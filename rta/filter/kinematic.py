@@ -1,0 +1,74 @@
+"""The safe kinematic-level filter that gives backstepping its yaw-rate reference ``R*``.
+
+Treats ``w = [A_T, Q, R]`` as the inputs, with ``v' = M(x) w`` (DESIGN.md section 2),
+and solves the same kind of CBF-QP as the main filter over the obstacle barriers'
+kinematic rows and the speed limits, inside the box ``A_T`` and ``Q`` limits and
+``|R| <= g sin(phi_max) cos(theta) / V`` (a coordinated turn at the bank limit).
+Its ``R`` is the yaw rate that keeps every object outside its cone if the aircraft
+could produce it at once; the backstepped barrier then makes ``P`` steer ``R`` to
+it. Because ``R`` is an input here, this filter can turn the aircraft sideways,
+which the naive cone cannot.
+"""
+
+import numpy as np
+
+from rta.barriers.base import AircraftKinematics, BarrierRow, ObstacleBarrier
+from rta.filter.piqp_backend import PiqpDense
+from rta.filter.solve import StepSolution, solve_cbf_qp
+
+__all__ = ["SafeYawRate"]
+
+
+class SafeYawRate:
+    """Compute ``R*`` for one step.
+
+    Parameters
+    ----------
+    accel_mps2, pitch_rate_radps : tuple of float
+        Bounds of ``A_T`` and ``Q``.
+    bank_max_rad : float
+        Bank limit that bounds ``R``.
+    speed_mps : tuple of float
+        Speed limits, kept as rows ``V - V_min >= 0`` and ``V_max - V >= 0``.
+    weights : numpy.ndarray, shape (3,)
+        Weights on ``(A_T, Q, R)``.
+    slack_weight, gamma : float
+        As in the main filter.
+    """
+
+    def __init__(
+        self,
+        accel_mps2: tuple[float, float],
+        pitch_rate_radps: tuple[float, float],
+        bank_max_rad: float,
+        speed_mps: tuple[float, float],
+        weights: np.ndarray,
+        slack_weight: float,
+        gamma: float,
+    ) -> None:
+        self.accel_mps2 = accel_mps2
+        self.pitch_rate_radps = pitch_rate_radps
+        self.bank_max_rad = bank_max_rad
+        self.speed_mps = speed_mps
+        self.weights = weights
+        self.slack_weight = slack_weight
+        self.gamma = gamma
+        self._solver = PiqpDense()
+
+    def solve(
+        self,
+        aircraft: AircraftKinematics,
+        barriers: list[ObstacleBarrier],
+        w_des: np.ndarray,
+    ) -> StepSolution:
+        """Filter ``w_des = [A_T, Q, R_d]``; ``result.u[2]`` is ``R*`` (rad/s)."""
+        r_max = aircraft.max_yaw_rate_radps(self.bank_max_rad)
+        w_min = np.array([self.accel_mps2[0], self.pitch_rate_radps[0], -r_max])
+        w_max = np.array([self.accel_mps2[1], self.pitch_rate_radps[1], r_max])
+        V = float(aircraft.x[6])
+        rows = [b.kinematic_row(aircraft) for b in barriers]
+        rows.append(BarrierRow("speed-min", V - self.speed_mps[0], 0.0, np.array([1.0, 0, 0])))
+        rows.append(BarrierRow("speed-max", self.speed_mps[1] - V, 0.0, np.array([-1.0, 0, 0])))
+        return solve_cbf_qp(
+            self._solver, rows, w_des, w_min, w_max, self.weights, self.slack_weight, self.gamma
+        )

@@ -1,0 +1,69 @@
+"""Filter names and what each one puts into the QP (``rta.filter`` / ``--filter``).
+
+=========================  ===========================  ===========================
+name                       barrier per object           yaw-rate reference ``R*``
+=========================  ===========================  ===========================
+``none``                   none (command passes,        -
+                           clipped to the input box)
+``c3bf``                   naive collision cone         - (no backstepping)
+``c3bf-backstep``          cone, backstepped            safe kinematic-level filter
+``c3bf-backstep-nominal``  cone, backstepped            nominal ``R_d`` (seed variant)
+``molnar``                 Molnar et al., backstepped   safe kinematic-level filter
+=========================  ===========================  ===========================
+
+Every filter except ``none`` also keeps the flight-envelope rows.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from fixedwing.mission import RTA
+from rta.barriers.base import ObstacleBarrier
+from rta.barriers.c3bf import CollisionCone
+from rta.barriers.molnar import MolnarBarrier
+from rta.barriers.relative import ObjectState
+
+__all__ = ["FilterPolicy", "policy_for"]
+
+YawReference = Literal["none", "safe", "nominal"]
+
+
+@dataclass(frozen=True)
+class FilterPolicy:
+    """How one named filter builds its rows.
+
+    Attributes
+    ----------
+    name : str
+        The filter's name.
+    barrier : callable or None
+        Makes the obstacle barrier for one object; ``None`` means no filtering.
+    yaw_reference : {"none", "safe", "nominal"}
+        Where ``R*`` of the backstepping comes from (``"none"``: not backstepped).
+    backstep_scale : float
+        ``lambda`` (cone) or ``mu_e`` (Molnar).
+    """
+
+    name: str
+    barrier: Callable[[ObjectState], ObstacleBarrier] | None
+    yaw_reference: YawReference
+    backstep_scale: float
+
+
+def policy_for(rta: RTA) -> FilterPolicy:
+    """The policy of ``rta.filter`` with the scales and look-ahead of ``rta``."""
+
+    def molnar(obj: ObjectState) -> ObstacleBarrier:
+        return MolnarBarrier(obj, rta.molnar_lookahead_s)
+
+    table: dict[str, FilterPolicy] = {
+        "none": FilterPolicy("none", None, "none", rta.lambda_),
+        "c3bf": FilterPolicy("c3bf", CollisionCone, "none", rta.lambda_),
+        "c3bf-backstep": FilterPolicy("c3bf-backstep", CollisionCone, "safe", rta.lambda_),
+        "c3bf-backstep-nominal": FilterPolicy(
+            "c3bf-backstep-nominal", CollisionCone, "nominal", rta.lambda_
+        ),
+        "molnar": FilterPolicy("molnar", molnar, "safe", rta.molnar_mu),
+    }
+    return table[rta.filter]

@@ -1,0 +1,136 @@
+"""The CBF-QP of DESIGN.md section 5, built as plain arrays that tests can inspect.
+
+    min (u - u_des)^T W (u - u_des) + rho |s|^2
+    s.t. L_f h_i + L_g h_i u + gamma h_i + s_i >= 0,  u_min <= u <= u_max,  s >= 0
+
+The decision vector is ``z = [u (3), s (m)]``. Each barrier row is divided by a
+positive scale before it enters the QP, which leaves its feasible set unchanged
+but makes rows of very different units (m^2/s for the cone, rad for the bank
+limit) comparable, so ``rho`` means the same for all of them and the slack stays
+bounded: the scale is ``max(|L_g h|, |b| / S)`` with ``b = -(L_f h + gamma h)`` and
+``S`` the diagonal of the input box, so a row that no input in the box can
+satisfy still has a slack of the order of the box, not of ``b``.
+
+:func:`closed_form` is the seed paper's explicit solution for one barrier without
+active bounds (eq. CBF-QP); the filter uses it nowhere but tests check PIQP
+against it.
+"""
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rta.barriers.base import BarrierRow
+
+__all__ = ["QPProblem", "build_qp", "row_residuals", "closed_form"]
+
+_TINY_SCALE = 1e-12
+
+
+@dataclass(frozen=True)
+class QPProblem:
+    """``min 1/2 z'Hz + c'z  s.t.  G z >= lower,  z_min <= z <= z_max``.
+
+    Attributes
+    ----------
+    H : numpy.ndarray, shape (n, n)
+        Hessian, ``2 diag(W, rho p_1, ..., rho p_m)`` with ``n = 3 + m`` and ``p_i``
+        the rows' priorities.
+    c : numpy.ndarray, shape (n,)
+        Linear cost, ``[-2 W u_des, 0]``.
+    G : numpy.ndarray, shape (m, n)
+        Scaled rows ``[L_g h_i / scale_i, e_i]``.
+    lower : numpy.ndarray, shape (m,)
+        ``-(L_f h_i + gamma h_i) / scale_i``.
+    z_min, z_max : numpy.ndarray, shape (n,)
+        Input box, then ``[0, inf)`` for each slack.
+    scale : numpy.ndarray, shape (m,)
+        The positive row scales (for reporting slacks in row units).
+    """
+
+    H: np.ndarray
+    c: np.ndarray
+    G: np.ndarray
+    lower: np.ndarray
+    z_min: np.ndarray
+    z_max: np.ndarray
+    scale: np.ndarray
+
+    @property
+    def num_rows(self) -> int:
+        """Number of barrier rows ``m``."""
+        return self.G.shape[0]
+
+
+def build_qp(
+    rows: Sequence[BarrierRow],
+    u_des: np.ndarray,
+    u_min: np.ndarray,
+    u_max: np.ndarray,
+    weights: np.ndarray,
+    slack_weight: float,
+    gamma: float,
+) -> QPProblem:
+    """Assemble the CBF-QP for the given rows (see the module docstring).
+
+    Parameters
+    ----------
+    rows : sequence of BarrierRow
+        One per active barrier, inputs in the same order as ``u_des``.
+    u_des : numpy.ndarray, shape (3,)
+        Desired input.
+    u_min, u_max : numpy.ndarray, shape (3,)
+        Input box.
+    weights : numpy.ndarray, shape (3,)
+        Diagonal of ``W``.
+    slack_weight : float
+        ``rho``, multiplied by each row's priority.
+    gamma : float
+        Class-K gain, ``alpha(h) = gamma h`` (1/s).
+    """
+    m = len(rows)
+    n = 3 + m
+    box = float(np.linalg.norm(u_max - u_min))
+    H = np.zeros((n, n))
+    H[0:3, 0:3] = np.diag(2.0 * weights)
+    H[3:, 3:] = np.diag([2.0 * slack_weight * row.priority for row in rows])
+    c = np.zeros(n)
+    c[0:3] = -2.0 * weights * u_des
+    G = np.zeros((m, n))
+    lower = np.zeros(m)
+    scale = np.ones(m)
+    for i, row in enumerate(rows):
+        b = -(row.Lf_h + gamma * row.h)
+        scale[i] = max(float(np.linalg.norm(row.Lg_h)), abs(b) / box, _TINY_SCALE)
+        G[i, 0:3] = row.Lg_h / scale[i]
+        G[i, 3 + i] = 1.0
+        lower[i] = b / scale[i]
+    z_min = np.concatenate((u_min, np.zeros(m)))
+    z_max = np.concatenate((u_max, np.full(m, np.inf)))
+    return QPProblem(H, c, G, lower, z_min, z_max, scale)
+
+
+def row_residuals(rows: Sequence[BarrierRow], u: np.ndarray, gamma: float) -> np.ndarray:
+    """``L_f h + L_g h u + gamma h`` for each row (units of each ``h`` per second)."""
+    return np.array([row.Lf_h + float(row.Lg_h @ u) + gamma * row.h for row in rows])
+
+
+def closed_form(
+    row: BarrierRow, u_des: np.ndarray, weights: np.ndarray, gamma: float
+) -> np.ndarray:
+    """Seed paper eq. CBF-QP: the single-barrier solution without input bounds.
+
+    ``u = u_des`` when ``psi = L_f h + L_g h u_des + gamma h >= 0``; otherwise
+    ``u = u_des - W^-1 L_g h^T psi / (L_g h W^-1 L_g h^T)`` (the seed's form is
+    ``W = I``).
+    """
+    psi = row.Lf_h + float(row.Lg_h @ u_des) + gamma * row.h
+    if psi >= 0.0:
+        return np.array(u_des, dtype=float)
+    w_inv_lg = row.Lg_h / weights
+    denominator = float(row.Lg_h @ w_inv_lg)
+    if not denominator > 0.0 or not math.isfinite(denominator):
+        return np.array(u_des, dtype=float)
+    return u_des - w_inv_lg * (psi / denominator)

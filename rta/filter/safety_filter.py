@@ -1,0 +1,303 @@
+"""The safety filter: nearby objects and the envelope in, a checked command out.
+
+One :meth:`SafetyFilter.step` per setpoint:
+
+1. evaluate the Dubins model at the current state (:class:`AircraftKinematics`);
+2. select the objects within the horizon (:mod:`rta.filter.nearby`);
+3. for backstepping filters, find ``R*`` (the safe kinematic-level filter, or the
+   nominal ``R_d``) and its rate, and wrap each obstacle barrier;
+4. add the flight-envelope rows and solve the CBF-QP (:mod:`rta.filter.solve`).
+
+The result is always finite and inside the input box. It is never the unfiltered
+command passed on silently: ``status`` says whether the desired command already
+satisfied every row (``"pass"``), was filtered (``"solved"``) or came from the
+fallback (``"fallback"``, reported infeasible), and the ``none`` filter says
+``"unfiltered"``.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fixedwing.mission import Mission
+from rta.barriers.backstep import Backstepped, YawRateReference
+from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow
+from rta.barriers.envelope import FlightEnvelope, envelope_barriers
+from rta.barriers.relative import ObjectState
+from rta.filter.kinematic import SafeYawRate
+from rta.filter.nearby import TrafficSnapshot, select_nearby
+from rta.filter.piqp_backend import PiqpDense
+from rta.filter.policy import FilterPolicy, policy_for
+from rta.filter.solve import solve_cbf_qp
+
+__all__ = ["FilterSettings", "FilterResult", "SafetyFilter"]
+
+_MAX_REFERENCE_GAP_S = 1.0
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """Everything the filter needs, in SI units, derived once from the mission.
+
+    Attributes
+    ----------
+    policy : FilterPolicy
+        The named filter.
+    u_min, u_max : numpy.ndarray, shape (3,)
+        Input box for ``[A_T, P, Q]`` (m/s^2, rad/s, rad/s).
+    weights : numpy.ndarray, shape (3,)
+        Diagonal of ``W``.
+    slack_weight, gamma : float
+        ``rho`` and the class-K gain (1/s).
+    envelope : FlightEnvelope
+        The envelope rows' limits.
+    traffic_radius_m : float
+        Collision radius for ADS-B traffic: assumed traffic radius + own radius + margin.
+    static_objects : list of ObjectState
+        Map obstacles with their collision radii.
+    horizon_s : float
+        Look-ahead of :func:`rta.filter.nearby.select_nearby`.
+    max_barriers : int
+        Most obstacle rows in one QP.
+    """
+
+    policy: FilterPolicy
+    u_min: np.ndarray
+    u_max: np.ndarray
+    weights: np.ndarray
+    slack_weight: float
+    gamma: float
+    envelope: FlightEnvelope
+    traffic_radius_m: float
+    static_objects: list[ObjectState] = field(default_factory=list)
+    horizon_s: float = 60.0
+    max_barriers: int = 64
+
+    @classmethod
+    def from_mission(cls, mission: Mission) -> "FilterSettings":
+        """Settings for ``mission`` (its ``rta``, ``vehicle`` and ``obstacles`` sections)."""
+        rta = mission.rta
+        vehicle = mission.vehicle
+        limits = vehicle.limits
+        pad = vehicle.radius_m + rta.margin_m
+        static = []
+        for i, ob in enumerate(mission.obstacles):
+            if ob.kind == "sphere":
+                static.append(
+                    ObjectState(
+                        f"obstacle-{i}",
+                        np.array(ob.center_ned_m, dtype=float),
+                        np.zeros(3),
+                        ob.radius_m + pad,
+                    )
+                )
+            else:
+                static.append(
+                    ObjectState(
+                        f"obstacle-{i}",
+                        np.array([ob.center_ne_m[0], ob.center_ne_m[1], 0.0]),
+                        np.zeros(3),
+                        ob.radius_m + pad,
+                        kind="cylinder",
+                        top_m=ob.top_m,
+                    )
+                )
+        thrust = vehicle.thrust
+        accel_lo = max(limits.accel_mps2[0], thrust.accel_at_zero_mps2)
+        accel_hi = min(limits.accel_mps2[1], thrust.accel_at_full_mps2)
+        u_min = np.array(limits.input_min)
+        u_max = np.array(limits.input_max)
+        u_min[0], u_max[0] = accel_lo, accel_hi
+        return cls(
+            policy=policy_for(rta),
+            u_min=u_min,
+            u_max=u_max,
+            weights=np.array(rta.weights, dtype=float),
+            slack_weight=rta.slack_weight,
+            gamma=rta.gamma,
+            envelope=FlightEnvelope(
+                speed_mps=tuple(limits.speed_mps),
+                bank_rad=math.radians(limits.bank_deg),
+                pitch_rad=math.radians(limits.pitch_deg),
+                altitude_m=tuple(limits.altitude_m),
+                altitude_lookahead_s=rta.altitude_lookahead_s,
+            ),
+            traffic_radius_m=rta.traffic_radius_m + pad,
+            static_objects=static,
+            horizon_s=rta.horizon_s,
+            max_barriers=rta.max_barriers,
+        )
+
+
+@dataclass(frozen=True)
+class FilterResult:
+    """The outcome of one filter step.
+
+    Attributes
+    ----------
+    u : numpy.ndarray, shape (3,)
+        Command ``[A_T, P, Q]``: finite, inside the input box.
+    u_des : numpy.ndarray, shape (3,)
+        The desired command as received.
+    rows : tuple of BarrierRow
+        Every row that entered the QP (obstacles first, then the envelope).
+    slack : numpy.ndarray, shape (m,)
+        Relaxation per row (units of its ``h`` per second).
+    infeasible : bool
+        Some row could not hold inside the input box.
+    violated : bool
+        The aircraft is already inside some object's collision sphere.
+    intervened : bool
+        The command differs from the clipped desired command.
+    status : {"unfiltered", "pass", "solved", "fallback"}
+        How ``u`` was obtained (see the module docstring).
+    solve_time_s : float
+        Time spent in the QP solver this step, both filters (s).
+    yaw_rate_ref_radps : float or None
+        ``R*`` of the backstepping, if any.
+    dropped : int
+        Objects within the horizon left out because of ``rta.max_barriers``.
+    binding : numpy.ndarray, shape (m,), bool
+        Rows that hold with equality or are relaxed: the barriers that shaped ``u``.
+    """
+
+    u: np.ndarray
+    u_des: np.ndarray
+    rows: tuple[BarrierRow, ...]
+    slack: np.ndarray
+    infeasible: bool
+    violated: bool
+    intervened: bool
+    status: str
+    solve_time_s: float
+    yaw_rate_ref_radps: float | None
+    dropped: int
+    binding: np.ndarray
+
+    @property
+    def active_rows(self) -> tuple[BarrierRow, ...]:
+        """The binding rows."""
+        return tuple(row for row, b in zip(self.rows, self.binding, strict=True) if b)
+
+
+class SafetyFilter:
+    """The C3BF-QP safety filter for one aircraft.
+
+    Parameters
+    ----------
+    settings : FilterSettings
+        Derived from the mission with :meth:`FilterSettings.from_mission`.
+    """
+
+    def __init__(self, settings: FilterSettings) -> None:
+        self.settings = settings
+        self._solver = PiqpDense()
+        self._envelope: list[Barrier] = envelope_barriers(settings.envelope)
+        s = settings
+        self._kinematic = SafeYawRate(
+            accel_mps2=(float(s.u_min[0]), float(s.u_max[0])),
+            pitch_rate_radps=(float(s.u_min[2]), float(s.u_max[2])),
+            bank_max_rad=s.envelope.bank_rad,
+            speed_mps=s.envelope.speed_mps,
+            weights=s.weights[[0, 2, 1]],
+            slack_weight=s.slack_weight,
+            gamma=s.gamma,
+        )
+        self._last_reference: tuple[float, float] | None = None
+
+    @classmethod
+    def from_mission(cls, mission: Mission) -> "SafetyFilter":
+        """The filter named by ``mission.rta.filter``."""
+        return cls(FilterSettings.from_mission(mission))
+
+    def step(
+        self,
+        t_s: float,
+        x: np.ndarray,
+        u_des: np.ndarray,
+        yaw_rate_des_radps: float,
+        traffic: TrafficSnapshot,
+    ) -> FilterResult:
+        """Filter one desired command.
+
+        Parameters
+        ----------
+        t_s : float
+            Time of the state (s, any epoch that increases); used for ``dR*/dt``.
+        x : numpy.ndarray, shape (7,)
+            Own state ``[n, e, d, phi, theta, psi, V]``.
+        u_des : numpy.ndarray, shape (3,)
+            Desired ``[A_T, P, Q]``.
+        yaw_rate_des_radps : float
+            The nominal controller's desired yaw rate ``R_d``.
+        traffic : TrafficSnapshot
+            ADS-B traffic predicted to ``t_s``.
+        """
+        s = self.settings
+        u_des = np.asarray(u_des, dtype=float)
+        if s.policy.barrier is None:
+            u = np.clip(u_des, s.u_min, s.u_max)
+            return FilterResult(
+                u,
+                u_des,
+                (),
+                np.zeros(0),
+                False,
+                False,
+                False,
+                "unfiltered",
+                0.0,
+                None,
+                0,
+                np.zeros(0, dtype=bool),
+            )
+        aircraft = AircraftKinematics.from_state(x)
+        selection = select_nearby(
+            aircraft, traffic, s.traffic_radius_m, s.static_objects, s.horizon_s, s.max_barriers
+        )
+        obstacle_barriers = [s.policy.barrier(obj) for obj in selection.objects]
+        barriers: list[Barrier] = list(obstacle_barriers)
+        reference = None
+        solve_time = 0.0
+        if s.policy.yaw_reference != "none":
+            if s.policy.yaw_reference == "safe" and obstacle_barriers:
+                w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
+                kinematic = self._kinematic.solve(aircraft, obstacle_barriers, w_des)
+                value = float(kinematic.u[2])
+                solve_time += kinematic.solve_time_s
+            else:
+                value = float(yaw_rate_des_radps)
+            reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
+            barriers = [Backstepped(b, reference, s.policy.backstep_scale) for b in barriers]
+        rows = tuple(b.row(aircraft) for b in barriers + self._envelope)
+        step = solve_cbf_qp(
+            self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
+        )
+        u_clipped = np.clip(u_des, s.u_min, s.u_max)
+        return FilterResult(
+            u=step.u,
+            u_des=u_des,
+            rows=rows,
+            slack=step.slack,
+            infeasible=step.infeasible,
+            violated=any(row.violated for row in rows),
+            intervened=bool(np.any(step.u != u_clipped)),
+            status=step.status,
+            solve_time_s=solve_time + step.solve_time_s,
+            yaw_rate_ref_radps=None if reference is None else reference.value_radps,
+            dropped=selection.dropped,
+            binding=step.binding,
+        )
+
+    def _reference_rate(self, t_s: float, value: float, aircraft: AircraftKinematics) -> float:
+        """``dR*/dt`` as a backward difference, clipped to what the aircraft can follow."""
+        last, self._last_reference = self._last_reference, (t_s, value)
+        if last is None or not 0.0 < t_s - last[0] <= _MAX_REFERENCE_GAP_S:
+            return 0.0
+        rate = (value - last[1]) / (t_s - last[0])
+        s = self.settings
+        reachable = abs(aircraft.yaw_rate_drift) + float(
+            np.abs(aircraft.yaw_rate_input) @ np.maximum(np.abs(s.u_min), np.abs(s.u_max))
+        )
+        return float(np.clip(rate, -reachable, reachable))

@@ -1,0 +1,60 @@
+"""Check a QP solution before a command leaves: finiteness, bounds, residuals.
+
+The solver's status flag is not trusted on its own (qpsolvers' ``Solution``): a
+command is accepted only if it is finite, inside the input box and satisfies every
+scaled barrier row with its slack. The slack then tells whether the barrier rows
+could all hold (feasible) or were relaxed (infeasible).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rta.filter.qp import QPProblem
+
+__all__ = ["CheckedSolution", "check_solution"]
+
+BOUND_TOL = 1e-6
+ROW_TOL = 1e-5
+SLACK_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class CheckedSolution:
+    """A verified QP solution.
+
+    Attributes
+    ----------
+    u : numpy.ndarray, shape (3,)
+        Input, clipped onto the box (it was within :data:`BOUND_TOL` of it).
+    slack : numpy.ndarray, shape (m,)
+        Slack per row in the row's own units (``h`` per second).
+    infeasible : bool
+        Some slack exceeds :data:`SLACK_TOL` (in scaled units): not every barrier
+        row could hold inside the input box.
+    """
+
+    u: np.ndarray
+    slack: np.ndarray
+    infeasible: bool
+
+
+def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
+    """Verify ``z`` for ``problem``; ``None`` when it must not be used."""
+    m = problem.num_rows
+    if z.shape != (3 + m,) or not np.all(np.isfinite(z)):
+        return None
+    span = np.maximum(problem.z_max[:3] - problem.z_min[:3], 1.0)
+    u = z[:3]
+    if np.any(u < problem.z_min[:3] - BOUND_TOL * span) or np.any(
+        u > problem.z_max[:3] + BOUND_TOL * span
+    ):
+        return None
+    u = np.clip(u, problem.z_min[:3], problem.z_max[:3])
+    slack = np.maximum(z[3:], 0.0)
+    if m:
+        residual = problem.G[:, :3] @ u + slack - problem.lower
+        if np.min(residual) < -ROW_TOL:
+            return None
+    infeasible = bool(m and np.max(slack) > SLACK_TOL)
+    return CheckedSolution(u=u, slack=slack * problem.scale, infeasible=infeasible)

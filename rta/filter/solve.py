@@ -1,0 +1,101 @@
+"""One CBF-QP step: pass, solve, check, and a bounded fallback that is never silent.
+
+Shared by the safety filter (inputs ``[A_T, P, Q]``) and the kinematic-level filter
+(inputs ``[A_T, Q, R]``):
+
+1. the desired input, clipped to the box, is kept exactly when it already
+   satisfies every row (the seed's ``u_safe = 0`` branch, and no solve needed);
+2. otherwise the QP of :mod:`rta.filter.qp` is solved and the solution checked;
+3. if the solver fails or its solution does not pass the checks, the solver is
+   reset and the step falls back to alternating projections onto the rows and the
+   box. That command is finite and inside the box; the step is reported as
+   ``"fallback"`` and infeasible.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rta.barriers.base import BarrierRow
+from rta.filter.piqp_backend import PiqpDense
+from rta.filter.qp import QPProblem, build_qp, row_residuals
+from rta.filter.solution import check_solution
+
+__all__ = ["StepSolution", "solve_cbf_qp"]
+
+_FALLBACK_SWEEPS = 50
+_BINDING_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class StepSolution:
+    """The command of one step and how it was obtained.
+
+    Attributes
+    ----------
+    u : numpy.ndarray, shape (3,)
+        Finite command inside the box.
+    slack : numpy.ndarray, shape (m,)
+        Relaxation of each row (units of its ``h`` per second); zeros when feasible.
+    infeasible : bool
+        Not every row could hold.
+    status : {"pass", "solved", "fallback"}
+        Which branch produced ``u``.
+    solve_time_s : float
+        Time spent in PIQP (s), 0 for ``"pass"``.
+    binding : numpy.ndarray, shape (m,), bool
+        Rows that hold with equality at ``u`` (within a small tolerance) or are
+        relaxed.
+    """
+
+    u: np.ndarray
+    slack: np.ndarray
+    infeasible: bool
+    status: str
+    solve_time_s: float
+    binding: np.ndarray
+
+
+def solve_cbf_qp(
+    solver: PiqpDense,
+    rows: Sequence[BarrierRow],
+    u_des: np.ndarray,
+    u_min: np.ndarray,
+    u_max: np.ndarray,
+    weights: np.ndarray,
+    slack_weight: float,
+    gamma: float,
+) -> StepSolution:
+    """Filter ``u_des`` through ``rows`` (see the module docstring)."""
+    u_clipped = np.clip(u_des, u_min, u_max)
+    m = len(rows)
+    if not rows or np.min(row_residuals(rows, u_clipped, gamma)) >= 0.0:
+        return StepSolution(u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool))
+    problem = build_qp(rows, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+    solution = solver.solve(problem)
+    checked = check_solution(problem, solution.z)
+    if checked is not None:
+        u, slack, infeasible, status = checked.u, checked.slack, checked.infeasible, "solved"
+    else:
+        solver.reset()
+        u, slack = _alternating_projections(problem, u_clipped)
+        infeasible, status = True, "fallback"
+    binding = problem.G[:, :3] @ u - problem.lower <= _BINDING_TOL
+    return StepSolution(u, slack, infeasible, status, solution.solve_time_s, binding)
+
+
+def _alternating_projections(problem: QPProblem, u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Project cyclically onto each violated scaled row and the box; finite by construction."""
+    A = problem.G[:, :3]
+    b = problem.lower
+    lo, hi = problem.z_min[:3], problem.z_max[:3]
+    norms = np.einsum("ij,ij->i", A, A)
+    u = np.clip(np.nan_to_num(u0), lo, hi)
+    for _ in range(_FALLBACK_SWEEPS):
+        for i in range(len(b)):
+            gap = b[i] - float(A[i] @ u)
+            if gap > 0.0 and norms[i] > 0.0 and np.isfinite(gap):
+                u = np.clip(u + A[i] * (gap / norms[i]), lo, hi)
+    slack = np.maximum(b - A @ u, 0.0) * problem.scale
+    return u, np.nan_to_num(slack, nan=np.inf)

@@ -1,0 +1,121 @@
+"""The mock autopilot's nominal controller: velocity tracking of the waypoint path.
+
+After Molnar et al. 2024, App. B (DESIGN.md section 3).
+
+With the reference ``r_g, v_g, a_g`` from the waypoint path::
+
+    e_r = r_g - r;   v_c = v_g + K_r e_r;   a_c = a_g + K_r (v_g - v);   e_v = v_c - v
+    a_d = a_c + K_v e_v / 2;   [A_T, Q, R_d] = M(x)^-1 a_d
+
+and the roll rate from a Lyapunov backstep on ``V_B = |e_v|^2/2 + (R_d - R)^2/(2 mu)``:
+with ``R' = f_R + dR_du . u`` the choice
+
+    P = (k_R (R_d - R) + mu V (e_v . b2) - f_R - dR_dA A_T) / dR_dP
+
+makes ``V_B' = e_v.(v_c' - a_d) - k_R (R_d - R)^2 / mu``: the cross term that a yaw-rate
+error puts into the velocity error is cancelled, and ``R`` converges to ``R_d`` at
+rate ``k_R`` (``R_d'`` is neglected; it is small on straight and piecewise-straight
+paths). Like a real autopilot it keeps to its own envelope: the commanded velocity
+``v_c`` is limited to the speed range and to climb angles within the pitch limit,
+and ``R_d`` to a coordinated turn at the bank limit. Defaults ``K_r = 0.1 I``,
+``K_v = 0.6 I`` (1/s), ``mu = 1e-4``, ``k_R = 2`` (1/s).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fixedwing import dubins
+from fixedwing.mission import Limits
+from fixedwing.path import WaypointPath
+
+__all__ = ["NominalCommand", "VelocityTracker"]
+
+_ENVELOPE_USE = 0.9
+
+
+@dataclass(frozen=True)
+class NominalCommand:
+    """The autopilot's own setpoint for one step.
+
+    Attributes
+    ----------
+    u : numpy.ndarray, shape (3,)
+        ``[A_T, P, Q]`` (m/s^2, rad/s, rad/s), not yet limited.
+    yaw_rate_radps : float
+        The desired coordinated yaw rate ``R_d``.
+    """
+
+    u: np.ndarray
+    yaw_rate_radps: float
+
+
+class VelocityTracker:
+    """Exponentially stable velocity tracking of a waypoint path.
+
+    Parameters
+    ----------
+    path : WaypointPath
+        The reference.
+    limits : Limits
+        Envelope the controller keeps to (speed, bank and pitch, 90 % of each).
+    """
+
+    def __init__(
+        self,
+        path: WaypointPath,
+        limits: Limits,
+        K_r: float = 0.1,
+        K_v: float = 0.6,
+        mu: float = 1e-4,
+        k_R: float = 2.0,
+    ) -> None:
+        self.path = path
+        self.K_r = K_r
+        self.K_v = K_v
+        self.mu = mu
+        self.k_R = k_R
+        lo, hi = limits.speed_mps
+        margin = (1.0 - _ENVELOPE_USE) * (hi - lo) / 2.0
+        self.speed_range_mps = (lo + margin, hi - margin)
+        self.max_climb_angle_rad = _ENVELOPE_USE * math.radians(limits.pitch_deg)
+        self.bank_max_rad = _ENVELOPE_USE * math.radians(limits.bank_deg)
+
+    def command(self, t_s: float, x: np.ndarray) -> NominalCommand:
+        """The nominal setpoint at time ``t_s`` and state ``x`` (shape (7,))."""
+        r_g, v_g, a_g = self.path.reference(t_s)
+        v = dubins.velocity_ned(x)
+        e_r = r_g - x[0:3]
+        v_c = self._within_envelope(v_g + self.K_r * e_r)
+        a_c = a_g + self.K_r * (v_g - v)
+        e_v = v_c - v
+        a_d = a_c + 0.5 * self.K_v * e_v
+        axes = dubins.body_axes_ned(x[3], x[4], x[5])
+        V = max(float(x[6]), dubins.MIN_SPEED_MPS)
+        A_T = float(axes[:, 0] @ a_d)
+        Q = -float(axes[:, 2] @ a_d) / V
+        r_max = dubins.GRAVITY_MPS2 * math.sin(self.bank_max_rad) * abs(math.cos(x[4])) / V
+        R_d = float(np.clip(axes[:, 1] @ a_d / V, -r_max, r_max))
+        R = dubins.coordinated_yaw_rate(x)
+        f_R, dR_du = dubins.yaw_rate_dynamics(x)
+        numerator = self.k_R * (R_d - R) + self.mu * V * float(e_v @ axes[:, 1]) - f_R
+        P = (numerator - dR_du[0] * A_T) / max(dR_du[1], 1e-6)
+        return NominalCommand(np.array([A_T, P, Q]), R_d)
+
+    def _within_envelope(self, v_c: np.ndarray) -> np.ndarray:
+        """Limit the commanded velocity's magnitude and climb angle."""
+        speed = float(np.linalg.norm(v_c))
+        if speed < 1e-9:
+            return v_c
+        horizontal = math.hypot(v_c[0], v_c[1])
+        climb = math.atan2(-v_c[2], horizontal)
+        climb = max(-self.max_climb_angle_rad, min(self.max_climb_angle_rad, climb))
+        speed = min(max(speed, self.speed_range_mps[0]), self.speed_range_mps[1])
+        if horizontal > 1e-9:
+            heading = v_c[:2] / horizontal
+        else:
+            heading = np.array([1.0, 0.0])
+        return speed * np.array(
+            [math.cos(climb) * heading[0], math.cos(climb) * heading[1], -math.sin(climb)]
+        )

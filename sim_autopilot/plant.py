@@ -1,0 +1,52 @@
+"""The simulated aircraft: the Dubins model integrated with RK4.
+
+Inputs are limited as an autopilot would limit them.
+"""
+
+import math
+
+import numpy as np
+
+from fixedwing import dubins
+from fixedwing.mission import Vehicle
+
+__all__ = ["Plant"]
+
+
+class Plant:
+    """Own aircraft state and its integration.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Initial state, actuator limits and thrust map of the mission file.
+    """
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        init = vehicle.initial
+        self.x = np.array(
+            [
+                *init.position_ned_m,
+                math.radians(init.roll_deg),
+                math.radians(init.pitch_deg),
+                math.radians(init.yaw_deg),
+                init.speed_mps,
+            ],
+            dtype=float,
+        )
+        limits = vehicle.limits
+        self.u_min = np.array(limits.input_min)
+        self.u_max = np.array(limits.input_max)
+        self.u_min[0] = max(self.u_min[0], vehicle.thrust.accel_at_zero_mps2)
+        self.u_max[0] = min(self.u_max[0], vehicle.thrust.accel_at_full_mps2)
+
+    def limit(self, u: np.ndarray) -> np.ndarray:
+        """Clip ``[A_T, P, Q]`` to the actuator limits; non-finite entries become 0."""
+        u = np.nan_to_num(np.asarray(u, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+        return np.clip(u, self.u_min, self.u_max)
+
+    def step(self, u: np.ndarray, dt_s: float) -> None:
+        """Advance by ``dt_s`` with the (already limited) input held; yaw kept in (-pi, pi]."""
+        x = dubins.rk4_step(self.x, u, dt_s)
+        x[5] = math.remainder(x[5], 2.0 * math.pi)
+        self.x = x

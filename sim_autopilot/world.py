@@ -1,0 +1,94 @@
+"""Ground truth about the objects around the aircraft: traffic and map obstacles.
+
+Traffic flies at constant velocity from its position at t = 0. Distances use the
+objects' true radii (``traffic[].radius_m``, ``obstacles[].radius_m``), not the
+radius the RTA assumes for ADS-B traffic.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fixedwing.mission import Mission
+
+__all__ = ["TrafficTruth", "World"]
+
+
+@dataclass(frozen=True)
+class TrafficTruth:
+    """One traffic aircraft."""
+
+    icao: int
+    callsign: str
+    position0_ned_m: np.ndarray
+    velocity_ned_mps: np.ndarray
+    radius_m: float
+
+    def position_at(self, t_s: float) -> np.ndarray:
+        """NED position (m) at time ``t_s``."""
+        return self.position0_ned_m + t_s * self.velocity_ned_mps
+
+
+class World:
+    """Traffic and obstacles of a mission, and the own aircraft's distance to each.
+
+    Parameters
+    ----------
+    mission : Mission
+        Its ``traffic`` and ``obstacles`` sections; ``vehicle.radius_m`` is the
+        own radius.
+    """
+
+    def __init__(self, mission: Mission) -> None:
+        self.own_radius_m = mission.vehicle.radius_m
+        self.traffic = [
+            TrafficTruth(
+                a.icao,
+                a.callsign or f"T{a.icao:06X}"[:8],
+                np.array(a.position_ned_m, dtype=float),
+                np.array(a.velocity_ned_mps, dtype=float),
+                a.radius_m,
+            )
+            for a in mission.traffic
+        ]
+        self.obstacles = list(mission.obstacles)
+        self.names = [f"icao-{a.icao:06X}" for a in self.traffic] + [
+            f"obstacle-{i}" for i in range(len(self.obstacles))
+        ]
+        self.radii_m = np.array(
+            [a.radius_m for a in self.traffic] + [o.radius_m for o in self.obstacles]
+        )
+
+    def traffic_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ICAO addresses (N,), positions (N, 3) and velocities (N, 3) at ``t_s``."""
+        icao = np.array([a.icao for a in self.traffic], dtype=np.int64)
+        if not self.traffic:
+            return icao, np.zeros((0, 3)), np.zeros((0, 3))
+        positions = np.array([a.position_at(t_s) for a in self.traffic])
+        velocities = np.array([a.velocity_ned_mps for a in self.traffic])
+        return icao, positions, velocities
+
+    def clearances_m(self, t_s: float, position_ned_m: np.ndarray) -> np.ndarray:
+        """Distance from the own aircraft's sphere to each object's surface (m).
+
+        Negative means overlap: a collision. Order: traffic, then obstacles.
+        """
+        values = []
+        for a in self.traffic:
+            values.append(np.linalg.norm(a.position_at(t_s) - position_ned_m) - a.radius_m)
+        for o in self.obstacles:
+            if o.kind == "sphere":
+                distance = np.linalg.norm(np.asarray(o.center_ned_m) - position_ned_m)
+                values.append(distance - o.radius_m)
+            else:
+                horizontal = math.hypot(
+                    position_ned_m[0] - o.center_ne_m[0], position_ned_m[1] - o.center_ne_m[1]
+                )
+                above = -position_ned_m[2] - o.top_m
+                outside = horizontal - o.radius_m
+                if outside <= 0.0 and above <= 0.0:
+                    values.append(max(outside, above))
+                else:
+                    values.append(math.hypot(max(outside, 0.0), max(above, 0.0)))
+        return np.array(values, dtype=float) - self.own_radius_m

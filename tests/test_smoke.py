@@ -1,0 +1,23 @@
+import json
+from pathlib import Path
+
+from rta.cli import main
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+
+def test_rta_sim_writes_a_result(tmp_path, capsys):
+    result = tmp_path / "r.json"
+    assert (
+        main(["sim", "--config", str(CONFIGS / "uav-static-25.yaml"), "--result", str(result)]) == 0
+    )
+    data = json.loads(result.read_text())
+    assert data["scenario"] == "uav-static-25"
+    assert data["filter"] == "c3bf"
+    assert data["collision"] is False
+
+
+def test_rta_sim_reports_a_bad_config_with_exit_code_2(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\norigin: {lat_deg: 0, lon_deg: 0, alt_m: 0}\n")
+    assert main(["sim", "--config", str(bad)]) == 2
