@@ -16,7 +16,7 @@ __all__ = ["CheckedSolution", "check_solution"]
 
 BOUND_TOL = 1e-6
 ROW_TOL = 1e-5
-SLACK_TOL = 1e-4
+SLACK_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -30,8 +30,10 @@ class CheckedSolution:
     slack : numpy.ndarray, shape (m,)
         Slack per row in the row's own units (``h`` per second).
     infeasible : bool
-        Some slack exceeds :data:`SLACK_TOL` (in scaled units): not every barrier
-        row could hold inside the input box.
+        Some slack exceeds :data:`SLACK_TOL` (in scaled units, i.e. about 1e-3 of
+        an input unit): not every barrier row could hold inside the input box.
+        Smaller slacks are the finite slack weight's give on binding rows, not
+        infeasibility.
     """
 
     u: np.ndarray

@@ -3,6 +3,9 @@
 Shared by the safety filter (inputs ``[A_T, P, Q]``) and the kinematic-level filter
 (inputs ``[A_T, Q, R]``):
 
+0. non-finite entries of the desired input are replaced by 0, and rows with
+   non-finite numbers cannot be used: they are left out of the QP and the step
+   is reported ``"fallback"`` and infeasible (a barrier could not be evaluated);
 1. the desired input, clipped to the box, is kept exactly when it already
    satisfies every row (the seed's ``u_safe = 0`` branch, and no solve needed);
 2. otherwise the QP of :mod:`rta.filter.qp` is solved and the solution checked;
@@ -68,7 +71,37 @@ def solve_cbf_qp(
     gamma: float,
 ) -> StepSolution:
     """Filter ``u_des`` through ``rows`` (see the module docstring)."""
-    u_clipped = np.clip(u_des, u_min, u_max)
+    m = len(rows)
+    with np.errstate(over="ignore", invalid="ignore"):
+        usable = np.array([_finite_row(row) for row in rows], dtype=bool)
+    u_clipped = np.clip(np.nan_to_num(u_des, nan=0.0, posinf=0.0, neginf=0.0), u_min, u_max)
+    kept = [row for row, ok in zip(rows, usable, strict=True) if ok]
+    step = _solve_usable(solver, kept, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+    if usable.all():
+        return step
+    slack = np.full(m, np.inf)
+    slack[usable] = step.slack
+    binding = np.ones(m, dtype=bool)
+    binding[usable] = step.binding
+    return StepSolution(step.u, slack, True, "fallback", step.solve_time_s, binding)
+
+
+def _finite_row(row: BarrierRow) -> bool:
+    values = np.array([row.h, row.Lf_h, *row.Lg_h, row.priority], dtype=float)
+    return bool(np.all(np.isfinite(values)) and np.isfinite(np.linalg.norm(row.Lg_h)))
+
+
+def _solve_usable(
+    solver: PiqpDense,
+    rows: Sequence[BarrierRow],
+    u_clipped: np.ndarray,
+    u_min: np.ndarray,
+    u_max: np.ndarray,
+    weights: np.ndarray,
+    slack_weight: float,
+    gamma: float,
+) -> StepSolution:
+    """Steps 1-3 of the module docstring, for rows that are all finite."""
     m = len(rows)
     if not rows or np.min(row_residuals(rows, u_clipped, gamma)) >= 0.0:
         return StepSolution(u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool))

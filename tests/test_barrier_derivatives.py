@@ -1,0 +1,318 @@
+"""Every barrier's L_f h + L_g h u equals a finite-difference dh/dt along the true dynamics.
+
+The aircraft moves along x' = f(x) + g(x) u, every object at its constant velocity;
+h is evaluated at t - delta and t + delta and compared with the row's prediction. The
+states are seeded random draws plus states near the singular points of DESIGN.md
+section 4; the singular points themselves must give finite rows.
+"""
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from fixedwing import dubins
+from rta.barriers.backstep import Backstepped, YawRateReference
+from rta.barriers.base import AircraftKinematics, BarrierRow
+from rta.barriers.c3bf import SPEED_EPS_MPS, CollisionCone
+from rta.barriers.envelope import FlightEnvelope, envelope_barriers
+from rta.barriers.molnar import MolnarBarrier
+from rta.barriers.relative import ObjectState
+
+SEED = 7
+N_RANDOM = 150
+
+
+def moved_object(obj: ObjectState, t: float) -> ObjectState:
+    return ObjectState(
+        obj.name,
+        obj.position_ned_m + t * obj.velocity_ned_mps,
+        obj.velocity_ned_mps,
+        obj.radius_m,
+        obj.kind,
+        obj.top_m,
+    )
+
+
+def finite_difference(
+    row_at: Callable[[np.ndarray, float], BarrierRow], x: np.ndarray, u: np.ndarray, delta: float
+) -> float:
+    """dh/dt along x' = f + g u (central difference of h at x -+ delta x')."""
+    xdot = dubins.state_derivative(x, u)
+    h_plus = row_at(x + delta * xdot, delta).h
+    h_minus = row_at(x - delta * xdot, -delta).h
+    return (h_plus - h_minus) / (2 * delta)
+
+
+def assert_row_matches(
+    row_at: Callable[[np.ndarray, float], BarrierRow],
+    x: np.ndarray,
+    u: np.ndarray,
+    delta: float = 1e-6,
+    rtol: float = 2e-5,
+) -> BarrierRow:
+    row = row_at(x, 0.0)
+    predicted = row.Lf_h + row.Lg_h @ u
+    fd = finite_difference(row_at, x, u, delta)
+    scale = abs(row.Lf_h) + float(np.abs(row.Lg_h) @ np.abs(u)) + 1e-9
+    assert abs(predicted - fd) <= rtol * scale + 1e-7, (predicted, fd, row)
+    return row
+
+
+def random_aircraft(rng: np.random.Generator) -> np.ndarray:
+    return np.array(
+        [
+            *rng.uniform(-3000, 3000, 3),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-0.8, 0.8),
+            rng.uniform(-math.pi, math.pi),
+            rng.uniform(20, 250),
+        ]
+    )
+
+
+def random_input(rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform([-10, -1.5, -0.5], [10, 1.5, 0.5])
+
+
+def random_object(
+    rng: np.random.Generator, x: np.ndarray, kind: str = "sphere", radius: float = 100.0
+) -> ObjectState:
+    direction = rng.normal(size=3)
+    direction /= np.linalg.norm(direction)
+    distance = radius * rng.uniform(1.2, 30.0)
+    position = x[0:3] + distance * direction
+    velocity = rng.normal(size=3) * rng.uniform(0, 150)
+    top = -x[2] + rng.choice([-500.0, 500.0])  # aircraft above or below the top
+    return ObjectState("obj", position, velocity, radius, kind, top)
+
+
+def obstacle_row_at(barrier_type, obj: ObjectState, **kwargs):
+    def row_at(x: np.ndarray, t: float) -> BarrierRow:
+        return barrier_type(moved_object(obj, t), **kwargs).row(AircraftKinematics.from_state(x))
+
+    return row_at
+
+
+FAMILIES = {
+    "c3bf": (CollisionCone, {}),
+    "molnar": (MolnarBarrier, {"lookahead_s": 10.0}),
+}
+
+
+def random_cases(kind: str, count: int = N_RANDOM):
+    rng = np.random.default_rng(SEED + (kind == "cylinder"))
+    for _ in range(count):
+        x = random_aircraft(rng)
+        yield x, random_input(rng), random_object(rng, x, kind)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("kind", ["sphere", "cylinder"])
+def test_obstacle_rows_match_finite_differences(family, kind):
+    barrier_type, kwargs = FAMILIES[family]
+    for x, u, obj in random_cases(kind):
+        assert_row_matches(obstacle_row_at(barrier_type, obj, **kwargs), x, u)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("reference", ["static", "moving"])
+def test_backstepped_rows_match_finite_differences(family, reference):
+    """h_B = h - (R* - R)^2 / (2 lambda) with R*(t) = R*_0 + t dR*/dt."""
+    barrier_type, kwargs = FAMILIES[family]
+    rng = np.random.default_rng(SEED + 11)
+    for x, u, obj in random_cases("sphere", 80):
+        r0 = rng.uniform(-0.3, 0.3)
+        rate = rng.uniform(-0.2, 0.2) if reference == "moving" else 0.0
+        scale = 1e-4 if family == "c3bf" else 1e-3
+
+        def row_at(xs, t, obj=obj, r0=r0, rate=rate, scale=scale):
+            inner = barrier_type(moved_object(obj, t), **kwargs)
+            ref = YawRateReference(r0 + t * rate, rate)
+            return Backstepped(inner, ref, scale).row(AircraftKinematics.from_state(xs))
+
+        assert_row_matches(row_at, x, u)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("kind", ["sphere", "cylinder"])
+def test_kinematic_rows_match_finite_differences(family, kind):
+    """With w = [A_T, Q, R] as inputs: p' = v, v' = -M(x) w (projected for cylinders)."""
+    barrier_type, kwargs = FAMILIES[family]
+    rng = np.random.default_rng(SEED + 5)
+    for x, _, obj in random_cases(kind, 80):
+        w = rng.uniform([-10, -0.5, -0.3], [10, 0.5, 0.3])
+        aircraft = AircraftKinematics.from_state(x)
+        barrier = barrier_type(obj, **kwargs)
+        row = barrier.kinematic_row(aircraft)
+        motion, r = barrier.motion(aircraft)
+        vdot = motion.dv_dw @ w
+        delta = 1e-6
+        h_plus = barrier.value(motion.p + delta * motion.v, motion.v + delta * vdot, r)[0]
+        h_minus = barrier.value(motion.p - delta * motion.v, motion.v - delta * vdot, r)[0]
+        fd = (h_plus - h_minus) / (2 * delta)
+        predicted = row.Lf_h + row.Lg_h @ w
+        scale = abs(row.Lf_h) + float(np.abs(row.Lg_h) @ np.abs(w)) + 1e-9
+        assert abs(predicted - fd) <= 2e-5 * scale + 1e-7
+
+
+def test_naive_cone_cannot_use_the_roll_rate():
+    for x, _, obj in random_cases("sphere", 30):
+        row = CollisionCone(obj).row(AircraftKinematics.from_state(x))
+        assert row.Lg_h[1] == 0.0
+
+
+def test_backstepping_gives_the_roll_rate_authority():
+    for x, _, obj in random_cases("sphere", 30):
+        aircraft = AircraftKinematics.from_state(x)
+        ref = YawRateReference(aircraft.yaw_rate_radps + 0.1)
+        row = Backstepped(CollisionCone(obj), ref, 1e-4).row(aircraft)
+        assert row.Lg_h[1] != 0.0
+
+
+# --- near the singular points -------------------------------------------------------------
+
+
+def near_surface_cases():
+    """|p| barely above r: s = sqrt(|p|^2 - r^2) is small and dh/dp is large."""
+    rng = np.random.default_rng(SEED + 21)
+    for gap in (1e-2, 1e-3, 1e-4):
+        for _ in range(10):
+            x = random_aircraft(rng)
+            x[0:3] = 0.0  # small coordinates: p = p_obs - p_uav without cancellation error
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            obj = ObjectState(
+                "near", x[0:3] + 100.0 * (1 + gap) * direction, rng.normal(size=3) * 50, 100.0
+            )
+            yield gap, x, random_input(rng), obj
+
+
+def test_c3bf_near_the_collision_sphere():
+    for gap, x, u, obj in near_surface_cases():
+        # the surface (100 * gap metres away) is approached at up to ~500 m/s: keep the
+        # difference step a small fraction of the time to reach it
+        delta = 1e-3 * 100.0 * gap / 500.0
+        row = assert_row_matches(obstacle_row_at(CollisionCone, obj), x, u, delta=delta, rtol=1e-4)
+        assert not row.violated
+
+
+@pytest.mark.parametrize("speed", [0.0, 1e-3, SPEED_EPS_MPS, 1.0])
+def test_c3bf_at_small_relative_speed(speed):
+    """|v| -> 0 is regularised: smooth, finite, and never larger than the exact h."""
+    rng = np.random.default_rng(SEED + 31)
+    for _ in range(20):
+        x = random_aircraft(rng)
+        v_uav = dubins.velocity_ned(x)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        obj = ObjectState("slow", x[0:3] + 800 * rng.normal(size=3), v_uav + speed * direction, 100)
+        u = random_input(rng) * 1e-3  # keep |v| small over the difference step
+        row = assert_row_matches(obstacle_row_at(CollisionCone, obj), x, u, delta=1e-5, rtol=1e-4)
+        p = obj.position_ned_m - x[0:3]
+        v = obj.velocity_ned_mps - v_uav
+        exact = p @ v + np.linalg.norm(v) * math.sqrt(p @ p - 100.0**2)
+        assert row.h <= exact + 1e-9
+        assert np.all(np.isfinite(row.Lg_h))
+
+
+@pytest.mark.parametrize("speed_mps", [2.0, 1.5])
+def test_rows_at_low_airspeed(speed_mps):
+    rng = np.random.default_rng(SEED + 41)
+    for _ in range(20):
+        x = random_aircraft(rng)
+        x[6] = speed_mps
+        obj = random_object(rng, x)
+        u = random_input(rng) * 0.1
+        for barrier_type, kwargs in FAMILIES.values():
+            assert_row_matches(obstacle_row_at(barrier_type, obj, **kwargs), x, u, delta=1e-7)
+
+
+@pytest.mark.parametrize("pitch_deg", [85.0, 89.0, -89.0])
+def test_rows_at_steep_pitch(pitch_deg):
+    rng = np.random.default_rng(SEED + 51)
+    for _ in range(20):
+        x = random_aircraft(rng)
+        x[4] = math.radians(pitch_deg)
+        obj = random_object(rng, x)
+        u = random_input(rng)
+        for barrier_type, kwargs in FAMILIES.values():
+            assert_row_matches(obstacle_row_at(barrier_type, obj, **kwargs), x, u, delta=1e-8)
+
+
+def test_inside_the_sphere_the_row_is_the_range_rate_and_flagged():
+    rng = np.random.default_rng(SEED + 61)
+    for _ in range(30):
+        x = random_aircraft(rng)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        obj = ObjectState("in", x[0:3] + 50.0 * direction, rng.normal(size=3) * 30, 100.0)
+        row = assert_row_matches(obstacle_row_at(CollisionCone, obj), x, random_input(rng))
+        assert row.violated
+        p = obj.position_ned_m - x[0:3]
+        v = obj.velocity_ned_mps - dubins.velocity_ned(x)
+        assert row.h == pytest.approx(p @ v / np.linalg.norm(p))
+
+
+SINGULAR_STATES = {
+    "object at the aircraft": dict(offset=np.zeros(3)),
+    "on the surface": dict(offset=np.array([0.0, 100.0, 0.0])),
+    "zero relative velocity": dict(offset=np.array([0.0, 500.0, 0.0]), same_velocity=True),
+    "zero airspeed": dict(offset=np.array([0.0, 500.0, 0.0]), V=0.0),
+    "pitch 90 deg": dict(offset=np.array([0.0, 500.0, 0.0]), theta=math.pi / 2),
+}
+
+
+@pytest.mark.parametrize("case", SINGULAR_STATES, ids=list(SINGULAR_STATES))
+@pytest.mark.parametrize("kind", ["sphere", "cylinder"])
+def test_singular_points_give_finite_rows(case, kind):
+    spec = SINGULAR_STATES[case]
+    x = np.array([0, 0, -1000, 0.2, spec.get("theta", 0.1), 0.5, spec.get("V", 60.0)])
+    velocity = dubins.velocity_ned(x) if spec.get("same_velocity") else np.array([0, -50.0, 0])
+    obj = ObjectState("s", x[0:3] + spec["offset"], velocity, 100.0, kind, top_m=2000.0)
+    aircraft = AircraftKinematics.from_state(x)
+    rows = []
+    for barrier_type, kwargs in FAMILIES.values():
+        barrier = barrier_type(obj, **kwargs)
+        rows += [barrier.row(aircraft), barrier.kinematic_row(aircraft)]
+        ref = YawRateReference(0.1, 0.01)
+        rows.append(Backstepped(barrier, ref, 1e-4).row(aircraft))
+    for row in rows:
+        assert math.isfinite(row.h) and math.isfinite(row.Lf_h)
+        assert np.all(np.isfinite(row.Lg_h))
+
+
+# --- flight envelope ----------------------------------------------------------------------
+
+ENVELOPE = FlightEnvelope(
+    speed_mps=(90.0, 250.0),
+    bank_rad=math.radians(60),
+    pitch_rad=math.radians(30),
+    altitude_m=(100.0, 6000.0),
+    altitude_lookahead_s=10.0,
+)
+
+
+@pytest.mark.parametrize("index", range(8))
+def test_envelope_rows_match_finite_differences(index):
+    barrier = envelope_barriers(ENVELOPE)[index]
+    rng = np.random.default_rng(SEED + 71 + index)
+    for _ in range(100):
+        x = random_aircraft(rng)
+
+        def row_at(xs, t, barrier=barrier):
+            return barrier.row(AircraftKinematics.from_state(xs))
+
+        assert_row_matches(row_at, x, random_input(rng))
+
+
+def test_envelope_rows_are_zero_on_their_limits():
+    barriers = {b.name: b for b in envelope_barriers(ENVELOPE)}
+    x = np.array([0, 0, -100.0, math.radians(60), math.radians(-30), 0.0, 90.0])
+    aircraft = AircraftKinematics.from_state(x)
+    assert barriers["speed-min"].row(aircraft).h == pytest.approx(0.0)
+    assert barriers["bank-max"].row(aircraft).h == pytest.approx(0.0)
+    assert barriers["pitch-min"].row(aircraft).h == pytest.approx(0.0)
+    floor = barriers["altitude-floor"].row(aircraft).h
+    assert floor == pytest.approx(10.0 * 90.0 * math.sin(math.radians(-30)))

@@ -1,0 +1,145 @@
+"""Closed loop in one process: every scenario is real, and each filter is as safe as its theory.
+
+- ``none`` collides in every scenario (otherwise the scenario tests nothing);
+- the naive ``c3bf``, ``c3bf-backstep`` and ``molnar`` avoid every single object that
+  can be flown over, keeping the barrier's collision radius (not only the physical one);
+- objects that cannot be flown over (the tower) need the roll rate: ``c3bf-backstep``
+  and ``molnar`` (backstepped through a safe kinematic yaw rate) pass it, the naive
+  C3BF cannot turn and the seed's backstepping towards the nominal ``R_d`` will not
+  turn either; both hit it after flagging infeasible steps;
+- several intruders at once: the backstepped filters avoid all of them.
+"""
+
+import math
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fixedwing.mission import Mission, load_mission
+from rta.sim.closed_loop import SimulationRun, simulate
+
+CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
+SINGLE_OBJECT = [p for p in CONFIGS if "tower" not in p.stem and "multi" not in p.stem]
+AVOIDING_FILTERS = ["c3bf", "c3bf-backstep", "molnar"]
+
+pytestmark = pytest.mark.slow
+
+
+@cache
+def run(path: Path, filter_name: str) -> SimulationRun:
+    return simulate(load_mission(path).with_filter(filter_name))
+
+
+def barrier_radius_m(mission: Mission, object_name: str) -> float:
+    """The collision radius r the filter keeps for one object (physical + margin)."""
+    pad = mission.vehicle.radius_m + mission.rta.margin_m
+    if object_name.startswith("icao-"):
+        return mission.rta.traffic_radius_m + pad
+    index = int(object_name.removeprefix("obstacle-"))
+    return mission.obstacles[index].radius_m + pad
+
+
+def test_there_are_scenarios_of_every_kind():
+    stems = {p.stem for p in CONFIGS}
+    for kind in ("oncoming", "crossing", "vertical", "static"):
+        assert f"seed-{kind}-170" in stems
+        assert f"uav-{kind}-25" in stems
+    assert "uav-tower-25" in stems and "uav-multi-25" in stems
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
+def test_every_scenario_collides_without_a_filter(path):
+    result = run(path, "none").result
+    assert result["collision"] is True
+    assert result["control_effort"] == 0.0 and result["intervention_s"] == 0.0
+
+
+@pytest.mark.parametrize("filter_name", AVOIDING_FILTERS)
+@pytest.mark.parametrize("path", SINGLE_OBJECT, ids=lambda p: p.stem)
+def test_single_objects_are_avoided_with_the_barrier_radius(path, filter_name):
+    outcome = run(path, filter_name)
+    result = outcome.result
+    assert result["collision"] is False
+    mission = outcome.flight.mission
+    for name, per_object in result["per_object"].items():
+        # the barrier keeps r = r_obs + r_uav + margin, up to one setpoint of motion
+        assert per_object["min_separation_m"] >= 0.97 * barrier_radius_m(mission, name)
+    assert result["first_intervention_s"] is not None
+
+
+@pytest.mark.parametrize("filter_name", ["c3bf-backstep", "molnar"])
+def test_the_tower_is_passed_sideways_by_the_backstepped_filters(filter_name):
+    outcome = run(CONFIGS[[p.stem for p in CONFIGS].index("uav-tower-25")], filter_name)
+    assert outcome.result["collision"] is False
+    assert outcome.result["per_object"]["obstacle-0"]["min_separation_m"] >= 0.97 * 25.0
+    trace = outcome.flight.trace()
+    heading_change = np.max(np.abs(np.degrees(trace["x"][:, 5]) - 90.0))
+    assert heading_change > 3.0  # it turned
+    ceiling = outcome.flight.mission.vehicle.limits.altitude_m[1]
+    assert np.max(-trace["x"][:, 2]) <= ceiling  # and did not climb over
+
+
+@pytest.mark.parametrize("filter_name", ["c3bf", "c3bf-backstep-nominal"])
+def test_the_tower_defeats_filters_that_cannot_turn(filter_name):
+    """What the naive C3BF does instead: it keeps the wings level, slows to the stall
+    limit and climbs as far as the envelope allows, flags the rows infeasible, and hits."""
+    outcome = run(CONFIGS[[p.stem for p in CONFIGS].index("uav-tower-25")], filter_name)
+    result = outcome.result
+    assert result["collision"] is True
+    assert result["infeasible_steps"] > 100
+    trace = outcome.flight.trace()
+    limits = outcome.flight.mission.vehicle.limits
+    assert np.max(np.abs(np.degrees(trace["x"][:, 5]) - 90.0)) < 3.0  # never turned
+    assert np.min(trace["x"][:, 6]) == pytest.approx(limits.speed_mps[0], abs=0.5)
+    # the envelope rows outrank the obstacle row: no stall, no over-pitch to "stop"
+    assert np.min(trace["x"][:, 6]) >= limits.speed_mps[0] - 0.5
+    assert np.max(np.abs(trace["x"][:, 4])) <= math.radians(limits.pitch_deg) + 0.01
+
+
+@pytest.mark.parametrize("filter_name", ["c3bf-backstep", "molnar"])
+def test_several_intruders_at_once(filter_name):
+    outcome = run(CONFIGS[[p.stem for p in CONFIGS].index("uav-multi-25")], filter_name)
+    result = outcome.result
+    assert result["collision"] is False
+    assert len(result["per_object"]) == 4
+    for name, per_object in result["per_object"].items():
+        assert per_object["min_separation_m"] >= 0.97 * barrier_radius_m(
+            outcome.flight.mission, name
+        )
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("filter_name", AVOIDING_FILTERS)
+def test_commands_stay_finite_and_inside_the_actuator_box(path, filter_name):
+    outcome = run(path, filter_name)
+    trace = outcome.flight.trace()
+    plant = outcome.flight.plant
+    assert np.all(np.isfinite(trace["u"]))
+    assert np.all(trace["u"] >= plant.u_min - 1e-12)
+    assert np.all(trace["u"] <= plant.u_max + 1e-12)
+
+
+def test_the_nominal_controller_tracks_a_path_with_a_corner():
+    """With nothing to avoid the velocity tracker follows the path, corners included.
+
+    The reference turns 90 degrees at once; the aircraft cannot turn tighter than
+    V^2 / (g tan(bank)) (about 64 m at 25 m/s and 45 deg), overshoots by about that
+    and converges back exponentially (K_r = 0.1/s: a 10 s time constant)."""
+    mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index("uav-static-25")])
+    mission = mission.model_copy(
+        update={
+            "obstacles": [],
+            "mission": mission.mission.model_copy(
+                update={"waypoints_ned_m": [(0, 0, -150), (0, 500, -150), (500, 500, -200)]}
+            ),
+        }
+    )
+    outcome = simulate(mission.with_filter("c3bf"))
+    turn_radius_m = 25.0**2 / (9.81 * math.tan(math.radians(45)))
+    assert outcome.result["max_path_deviation_m"] < 1.3 * turn_radius_m
+    trace = outcome.flight.trace()
+    deviation = [outcome.flight.path.distance_m(p) for p in trace["x"][:, 0:3]]
+    assert max(deviation[:1000]) < 0.5  # straight segment: on the path
+    assert deviation[-1] < 10.0 and deviation[-1] < 0.25 * max(deviation)  # converging back

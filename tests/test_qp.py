@@ -1,0 +1,176 @@
+"""The CBF-QP solved by PIQP: closed form, KKT conditions, infeasibility, hostile numbers."""
+
+import numpy as np
+import pytest
+
+from rta.barriers.base import BarrierRow
+from rta.filter.piqp_backend import PiqpDense
+from rta.filter.qp import build_qp, closed_form, row_residuals
+from rta.filter.solve import solve_cbf_qp
+
+U_MIN = np.array([-10.0, -1.5, -0.5])
+U_MAX = np.array([10.0, 1.5, 0.5])
+RHO = 1e6
+GAMMA = 1.0
+
+
+def feasible_rows(rng: np.random.Generator, m: int, u_feasible: np.ndarray) -> list[BarrierRow]:
+    """Random rows that all hold at ``u_feasible`` (so the QP is feasible)."""
+    rows = []
+    for i in range(m):
+        Lg = rng.normal(size=3) * rng.choice([1.0, 1e3, 1e5])
+        h = abs(rng.normal()) * rng.choice([1.0, 1e4])
+        margin = abs(rng.normal()) * 0.1 * np.linalg.norm(Lg)
+        Lf = -float(Lg @ u_feasible) - GAMMA * h + margin
+        rows.append(BarrierRow(f"r{i}", h, Lf, Lg))
+    return rows
+
+
+def kkt_residual(rows, u, u_des, weights, tol=1e-6):
+    """Stationarity and dual feasibility of the u-problem at u (feasible case).
+
+    2 W (u - u_des) = sum_i lambda_i a_i + sum_j (mu_lo_j - mu_hi_j) e_j over the active
+    set, with all multipliers >= 0. Returns (stationarity residual, min multiplier).
+    """
+    problem = build_qp(rows, u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
+    A = problem.G[:, :3]
+    slack = A @ u - problem.lower
+    columns = [A[i] for i in range(len(rows)) if slack[i] <= tol]
+    span = U_MAX - U_MIN
+    for j in range(3):
+        if u[j] <= U_MIN[j] + tol * span[j]:
+            columns.append(np.eye(3)[j])
+        if u[j] >= U_MAX[j] - tol * span[j]:
+            columns.append(-np.eye(3)[j])
+    gradient = 2.0 * weights * (u - u_des)
+    if not columns:
+        return float(np.linalg.norm(gradient)), 0.0
+    C = np.column_stack(columns)
+    multipliers, *_ = np.linalg.lstsq(C, gradient, rcond=None)
+    return float(np.linalg.norm(C @ multipliers - gradient)), float(np.min(multipliers))
+
+
+@pytest.mark.parametrize("weights", [np.ones(3), np.array([0.5, 2.0, 4.0])], ids=["W=I", "W"])
+def test_one_barrier_matches_the_seed_closed_form(weights):
+    rng = np.random.default_rng(1)
+    solver = PiqpDense()
+    checked = 0
+    for _ in range(300):
+        u_des = rng.uniform(U_MIN, U_MAX) * 0.3
+        Lg = rng.normal(size=3)
+        h = abs(rng.normal())
+        Lf = -float(Lg @ u_des) - GAMMA * h - abs(rng.normal()) * 0.5  # u_des violates
+        row = BarrierRow("one", h, Lf, Lg)
+        expected = closed_form(row, u_des, weights, GAMMA)
+        if np.any(expected < U_MIN) or np.any(expected > U_MAX):
+            continue  # bounds would be active: not the closed form's case
+        step = solve_cbf_qp(solver, [row], u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
+        assert step.status == "solved"
+        np.testing.assert_allclose(step.u, expected, atol=2e-5)
+        assert not step.infeasible
+        checked += 1
+    assert checked > 100
+
+
+def test_closed_form_keeps_a_command_that_already_satisfies_the_row():
+    row = BarrierRow("ok", 1.0, 5.0, np.array([1.0, 0.0, 0.0]))
+    u_des = np.array([0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(closed_form(row, u_des, np.ones(3), GAMMA), u_des)
+    step = solve_cbf_qp(PiqpDense(), [row], u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    assert step.status == "pass"
+    np.testing.assert_array_equal(step.u, u_des)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 5, 9, 20])
+def test_several_barriers_and_bounds_satisfy_kkt(m):
+    rng = np.random.default_rng(100 + m)
+    solver = PiqpDense()
+    weights = np.array([1.0, 2.0, 0.5])
+    solved = 0
+    for _ in range(60):
+        u_feasible = rng.uniform(U_MIN, U_MAX) * 0.9
+        rows = feasible_rows(rng, m, u_feasible)
+        u_des = rng.uniform(U_MIN, U_MAX) * 1.5  # sometimes outside the box
+        step = solve_cbf_qp(solver, rows, u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
+        assert np.all(np.isfinite(step.u))
+        assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
+        assert not step.infeasible
+        residuals = row_residuals(rows, step.u, GAMMA)
+        scales = np.array([np.linalg.norm(r.Lg_h) for r in rows])
+        # a binding row gives by about its multiplier / (2 rho): 1e-3 of an input unit
+        assert np.all(residuals >= -1e-3 * scales)
+        if step.status == "solved":
+            stationarity, min_multiplier = kkt_residual(
+                rows, step.u, np.clip(u_des, U_MIN, U_MAX), weights
+            )
+            assert stationarity <= 1e-3
+            assert min_multiplier >= -1e-3
+            solved += 1
+    assert solved > 10
+
+
+def test_infeasible_rows_give_a_bounded_command_and_a_flag():
+    # u must satisfy A_T >= 20 and A_T <= -20: impossible, and outside the box anyway
+    rows = [
+        BarrierRow("up", 0.0, -20.0, np.array([1.0, 0.0, 0.0])),
+        BarrierRow("down", 0.0, -20.0, np.array([-1.0, 0.0, 0.0])),
+    ]
+    step = solve_cbf_qp(PiqpDense(), rows, np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    assert step.infeasible
+    assert np.all(np.isfinite(step.u))
+    assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
+    assert np.all(step.slack >= 0) and np.max(step.slack) > 1.0
+
+
+def test_infeasible_row_is_relaxed_minimally_against_the_box():
+    """A_T >= 15 cannot hold with A_T <= 10: the command saturates at the bound."""
+    rows = [BarrierRow("push", 0.0, -15.0, np.array([1.0, 0.0, 0.0]))]
+    step = solve_cbf_qp(PiqpDense(), rows, np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    assert step.infeasible
+    assert step.u[0] == pytest.approx(U_MAX[0], abs=1e-5)
+    assert step.slack[0] == pytest.approx(5.0, rel=1e-3)
+
+
+def test_higher_priority_rows_are_relaxed_less():
+    rows = [
+        BarrierRow("obstacle", 0.0, -5.0, np.array([1.0, 0.0, 0.0])),
+        BarrierRow("envelope", 0.0, -5.0, np.array([-1.0, 0.0, 0.0]), priority=1e3),
+    ]
+    step = solve_cbf_qp(PiqpDense(), rows, np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    assert step.infeasible
+    assert step.slack[1] < 1e-2 * step.slack[0]
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(u_des=np.array([np.nan, 0.0, 0.0])),
+        dict(u_des=np.array([np.inf, -np.inf, 0.0])),
+        dict(Lg=np.array([np.nan, 1.0, 0.0])),
+        dict(Lf=np.inf),
+        dict(Lf=-np.inf),
+        dict(h=np.nan),
+        dict(Lg=np.array([1e300, 1e300, 1e300]), Lf=-1e308),
+    ],
+    ids=["nan-u_des", "inf-u_des", "nan-Lg", "inf-Lf", "-inf-Lf", "nan-h", "huge"],
+)
+def test_hostile_numbers_never_leave_the_box(bad):
+    row = BarrierRow(
+        "bad", bad.get("h", 1.0), bad.get("Lf", -10.0), bad.get("Lg", np.array([1.0, 0, 0]))
+    )
+    u_des = bad.get("u_des", np.zeros(3))
+    step = solve_cbf_qp(PiqpDense(), [row], u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    assert np.all(np.isfinite(step.u))
+    assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
+    if "u_des" not in bad:  # a barrier that cannot be evaluated is never silently ignored
+        assert step.infeasible and step.status == "fallback"
+
+
+def test_solver_result_is_copied_not_a_live_view():
+    solver = PiqpDense()
+    row = BarrierRow("a", 0.0, -1.0, np.array([1.0, 0.0, 0.0]))
+    first = solve_cbf_qp(solver, [row], np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    kept = first.u.copy()
+    other = BarrierRow("b", 0.0, -3.0, np.array([0.0, 0.0, 1.0]))
+    solve_cbf_qp(solver, [other], np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    np.testing.assert_array_equal(first.u, kept)
