@@ -24,6 +24,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    PrivateAttr,
     ValidationError,
 )
 
@@ -100,7 +101,7 @@ class _Section(BaseModel):
     """Base of every section: unknown keys and non-finite numbers are errors."""
 
     model_config = ConfigDict(
-        extra="forbid", frozen=True, allow_inf_nan=False, populate_by_name=True
+        extra="forbid", frozen=True, allow_inf_nan=False
     )
 
 
@@ -235,7 +236,7 @@ Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kin
 class RTA(_Section):
     """Safety-filter and daemon settings."""
 
-    filter: Literal["none", "c3bf", "c3bf-backstep", "c3bf-backstep-nominal", "molnar"] = "c3bf"
+    filter: Literal[FILTER_NAMES] = "c3bf"
     gamma: Positive = 1.0
     lambda_: Positive = Field(1.0e-4, alias="lambda")
     margin_m: NonNegative = 30.0
@@ -277,7 +278,12 @@ class Mission(_Section):
     obstacles: list[Obstacle] = []
     rta: RTA = RTA()
     mavlink: Mavlink = Mavlink()
-    source: Path | None = Field(None, exclude=True, description="the file it was read from")
+    _source: Path | None = PrivateAttr(None)
+
+    @property
+    def source(self) -> Path | None:
+        """The file the mission was read from (relative paths in it are taken from there)."""
+        return self._source
 
     def with_filter(self, name: str) -> "Mission":
         """The same mission with ``rta.filter`` replaced (the ``--filter`` option)."""
@@ -294,7 +300,11 @@ def _mapping_without_duplicates(loader: yaml.SafeLoader, node: yaml.MappingNode)
     seen: dict[Any, Any] = {}
     for key_node, _ in node.value:
         key = loader.construct_object(key_node)
-        if key in seen:
+        try:
+            duplicate = key in seen
+        except TypeError:  # a list or mapping as a key: construct_mapping reports it
+            continue
+        if duplicate:
             mark = key_node.start_mark
             raise yaml.constructor.ConstructorError(
                 None, None, f"duplicate key {key!r} (line {mark.line + 1})", mark
@@ -322,6 +332,10 @@ def load_mission(path: str | Path) -> Mission:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the mission file: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: cannot read the mission file: not UTF-8 text (byte {exc.start})"
+        ) from exc
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
@@ -332,9 +346,9 @@ def load_mission(path: str | Path) -> Mission:
 def parse_mission(data: Any, source: str | Path = "<mission>") -> Mission:
     """Validate an already-parsed mission document (see :func:`load_mission`)."""
     if not isinstance(data, dict):
+        found = "an empty document" if data is None else type(data).__name__
         raise ConfigError(
-            f"{source}: expected a mapping of sections at the top level, "
-            f"found {type(data).__name__}"
+            f"{source}: expected a mapping of sections at the top level, found {found}"
         )
     data = dict(data)
     data.setdefault("name", Path(str(source)).stem)
@@ -347,7 +361,8 @@ def parse_mission(data: Any, source: str | Path = "<mission>") -> Mission:
     if problems:
         lines = [f"{key}: {message}" for key, message in problems]
         raise ConfigError(f"{source}: invalid mission file:\n  " + "\n  ".join(lines))
-    return mission.model_copy(update={"source": Path(str(source))})
+    mission._source = Path(str(source))
+    return mission
 
 
 def _cross_check(m: Mission) -> list[tuple[str, str]]:
@@ -385,14 +400,16 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
         problems.append(
             (
                 "vehicle.initial.roll_deg",
-                f"expected |roll| <= vehicle.limits.bank_deg = {limits.bank_deg}",
+                f"expected |roll| <= vehicle.limits.bank_deg = {limits.bank_deg}, "
+                f"found {m.vehicle.initial.roll_deg}",
             )
         )
     if abs(m.vehicle.initial.pitch_deg) > limits.pitch_deg:
         problems.append(
             (
                 "vehicle.initial.pitch_deg",
-                f"expected |pitch| <= vehicle.limits.pitch_deg = {limits.pitch_deg}",
+                f"expected |pitch| <= vehicle.limits.pitch_deg = {limits.pitch_deg}, "
+                f"found {m.vehicle.initial.pitch_deg}",
             )
         )
     for name, (lo, hi) in (
@@ -410,7 +427,7 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
             problems.append(
                 (
                     f"mission.waypoints_ned_m[{i + 1}]",
-                    "expected a waypoint distinct from the one before",
+                    f"expected a waypoint distinct from the one before, found {list(b)} twice",
                 )
             )
     seen: dict[int, int] = {}
@@ -436,7 +453,11 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
     ids = m.mavlink
     if ids.rta_component_id == ids.autopilot_component_id:
         problems.append(
-            ("mavlink.rta_component_id", "expected a component id different from the autopilot's")
+            (
+                "mavlink.rta_component_id",
+                "expected a component id different from mavlink.autopilot_component_id, "
+                f"found {ids.rta_component_id} for both",
+            )
         )
     return problems
 
@@ -453,8 +474,11 @@ def _describe(error: dict) -> str:
     """One line for one pydantic error: key path, what was expected, what was found."""
     loc = tuple(error["loc"])
     kind = error["type"]
-    path, _ = _walk(loc)
+    path, annotation = _walk(loc)
     found = error.get("input")
+    if kind == "invalid_key":
+        parent, _ = _walk(loc[:-1])
+        return f"{parent}: expected text keys, found the key {found!r}"
     if kind == "extra_forbidden":
         _, parent = _walk(loc[:-1])
         valid = _keys_of(parent)
@@ -480,6 +504,24 @@ def _describe(error: dict) -> str:
         return f"{path}.kind: expected one of {ctx['expected_tags']}, found {ctx['tag']!r}"
     if kind == "union_tag_not_found":
         return f"{path}.kind: required key is missing (it selects the kind of object)"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        keys = _keys_of(annotation)
+        expected = "a mapping of keys" + (f" ({', '.join(keys)})" if keys else "")
+        return f"{path}: expected {expected}; found {found!r}"
+    if kind in ("list_type", "tuple_type"):
+        args = typing.get_args(annotation)
+        fixed = typing.get_origin(annotation) is tuple and Ellipsis not in args
+        size = f" of {len(args)} values" if fixed else ""
+        return f"{path}: expected a list{size}; found {found!r}"
+    if kind in ("bool_type", "bool_parsing"):
+        return f"{path}: expected true or false; found {found!r}"
+    if kind in ("string_too_short", "string_too_long"):
+        bound = ctx.get("min_length", ctx.get("max_length"))
+        word = "at least" if kind == "string_too_short" else "at most"
+        plural = "" if bound == 1 else "s"
+        return f"{path}: expected text of {word} {bound} character{plural}, found {found!r}"
+    if kind == "string_pattern_mismatch":
+        return f"{path}: expected text matching {ctx.get('pattern')!r}, found {found!r}"
     message = error["msg"].removeprefix("Value error, ")
     if kind == "value_error":
         return f"{path}: {message}"
@@ -515,7 +557,7 @@ def _walk(loc: tuple) -> tuple[str, Any]:
 
 def _keys_of(annotation: Any) -> list[str]:
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return [f.alias or name for name, f in annotation.model_fields.items() if name != "source"]
+        return [f.alias or name for name, f in annotation.model_fields.items()]
     return []
 
 

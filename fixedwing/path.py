@@ -32,7 +32,8 @@ class WaypointPath:
     _starts_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        points = np.asarray(self.waypoints_ned_m, dtype=float)
+        points = np.array(self.waypoints_ned_m, dtype=float)
+        points.flags.writeable = False
         if points.ndim != 2 or points.shape[1] != 3 or len(points) < 2:
             raise ValueError("a path needs at least two NED waypoints")
         deltas = np.diff(points, axis=0)
