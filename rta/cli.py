@@ -9,9 +9,11 @@ import json
 import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from fixedwing.errors import ConfigError, FixedWingError
 from fixedwing.mission import FILTER_NAMES, Mission, load_mission
+from mavio import SigningError
 
 __all__ = ["main"]
 
@@ -40,6 +42,49 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot)
         log.info("plot written to %s", args.plot)
     json.dump(_summary(run.result), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+    return 0
+
+
+def _cmd_daemon(args: argparse.Namespace) -> int:
+    import signal
+
+    from rta.daemon import DaemonOptions, RTADaemon
+    from sim_autopilot.cli import signing_key_for
+
+    if args.upstream:
+        raise ConfigError(
+            "--upstream (inline mode between an offboard controller and the autopilot) "
+            "is not implemented yet"
+        )
+    mission = _mission(args)
+    daemon = RTADaemon(
+        mission,
+        DaemonOptions(
+            autopilot_url=args.autopilot or mission.mavlink.rta_url,
+            log_dir=Path(args.log_dir) if args.log_dir else None,
+            signing_key=signing_key_for(mission),
+        ),
+    )
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: daemon.request_stop())
+    daemon.run()
+    return 0
+
+
+def _cmd_loopback(args: argparse.Namespace) -> int:
+    from rta.loopback import loopback_command
+
+    mission = _mission(args)
+    result = loopback_command(
+        mission,
+        Path(args.result) if args.result else None,
+        Path(args.plot) if args.plot else None,
+        lockstep=not args.realtime,
+        speed=args.speed,
+        log_dir=Path(args.log_dir) if args.log_dir else None,
+    )
+    json.dump(_summary(result), sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
 
@@ -74,6 +119,27 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--result", help="write the result JSON here")
     sim.add_argument("--plot", help="write a figure of the flight here (needs matplotlib)")
     sim.set_defaults(run=_cmd_sim)
+
+    daemon = commands.add_parser("daemon", help="the RTA service on a MAVLink link")
+    daemon.add_argument("--config", required=True, help="mission YAML file")
+    daemon.add_argument("--autopilot", help="link to the autopilot (default: mavlink.rta_url)")
+    daemon.add_argument("--upstream", help="inline mode: the offboard controller's link")
+    daemon.add_argument(
+        "--log-dir", default="rta-logs", help="telemetry and intervention logs (default rta-logs)"
+    )
+    daemon.set_defaults(run=_cmd_daemon)
+
+    loop = commands.add_parser(
+        "loopback", help="sim-autopilot and rta daemon as two processes on 127.0.0.1 UDP"
+    )
+    loop.add_argument("--config", required=True, help="mission YAML file")
+    loop.add_argument("--filter", choices=FILTER_NAMES, help="overrides rta.filter")
+    loop.add_argument("--result", help="write the autopilot's result JSON here")
+    loop.add_argument("--plot", help="write a figure of the flight here (needs matplotlib)")
+    loop.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
+    loop.add_argument("--speed", type=float, help="real-time factor with --realtime")
+    loop.add_argument("--log-dir", help="keep both processes' logs here")
+    loop.set_defaults(run=_cmd_loopback)
     return parser
 
 
@@ -87,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return args.run(args)
-    except ConfigError as exc:
+    except (ConfigError, SigningError) as exc:
         log.error("%s", exc)
         return 2
     except FixedWingError as exc:

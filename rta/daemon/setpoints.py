@@ -1,0 +1,86 @@
+"""Where the daemon's ``u_des`` comes from: one small interface, one implementation today.
+
+Today the autopilot publishes its own nominal setpoint as ATTITUDE_TARGET and the
+daemon answers it (:class:`AutopilotSetpoints`). An inline mode (the daemon between
+an offboard controller and the autopilot, ``--upstream URL``) only needs another
+:class:`SetpointSource` that reads the controller's SET_ATTITUDE_TARGET.
+"""
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.thrust import ThrustMap
+
+__all__ = ["DesiredSetpoint", "SetpointSource", "AutopilotSetpoints"]
+
+_RATES_AND_THRUST = (
+    mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | mavlink2.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
+)
+
+
+@dataclass(frozen=True)
+class DesiredSetpoint:
+    """One desired command to filter.
+
+    Attributes
+    ----------
+    time_boot_ms : int
+        Vehicle time of the setpoint; the answer echoes it.
+    u_des : numpy.ndarray, shape (3,)
+        ``[A_T, P, Q]`` (m/s^2, rad/s, rad/s).
+    yaw_rate_radps : float
+        The nominal controller's desired yaw rate ``R_d``.
+    """
+
+    time_boot_ms: int
+    u_des: np.ndarray
+    yaw_rate_radps: float
+
+
+class SetpointSource(Protocol):
+    """Turns the messages it owns into desired setpoints."""
+
+    message_type: str
+
+    def offer(self, msg: mavlink2.MAVLink_message) -> DesiredSetpoint | None:
+        """A setpoint from ``msg``, or None when it is unusable (counted in ``rejected``)."""
+
+
+class AutopilotSetpoints:
+    """``u_des`` from the autopilot's ATTITUDE_TARGET (DESIGN.md section 6).
+
+    Parameters
+    ----------
+    thrust_map : ThrustMap
+        The vehicle's thrust map (thrust in [0, 1] to ``A_T``).
+    """
+
+    message_type = "ATTITUDE_TARGET"
+
+    def __init__(self, thrust_map: ThrustMap) -> None:
+        self.thrust_map = thrust_map
+        self.rejected: Counter[str] = Counter()
+
+    def offer(self, msg: mavlink2.MAVLink_message) -> DesiredSetpoint | None:
+        """Rates and thrust of one ATTITUDE_TARGET, checked."""
+        if msg.type_mask & _RATES_AND_THRUST:
+            self.rejected["setpoint_without_rates"] += 1
+            return None
+        values = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
+        if not all(math.isfinite(v) for v in values):
+            self.rejected["setpoint_non_finite"] += 1
+            return None
+        if not 0.0 <= msg.thrust <= 1.0:
+            self.rejected["setpoint_thrust_out_of_range"] += 1
+            return None
+        u_des = np.array(
+            [self.thrust_map.accel_from_thrust(msg.thrust), msg.body_roll_rate, msg.body_pitch_rate]
+        )
+        return DesiredSetpoint(msg.time_boot_ms, u_des, float(msg.body_yaw_rate))

@@ -1,0 +1,185 @@
+"""The traffic table: ADS-B reports turned into predicted local tracks.
+
+Each accepted ADSB_VEHICLE becomes (or refreshes) one track per ICAO address:
+position from lat/lon/altitude (WGS-84, the autopilot's NED origin), velocity from
+heading, horizontal and vertical speed (vertical positive up on the wire, so
+``v_d = -ver_velocity``), stamped with the vehicle time at which it was received
+minus its ``tslc`` (time since last contact). Tracks are predicted to any instant
+with constant velocity and dropped after ``rta.track_timeout_s`` without a report.
+
+Rejected and counted by reason: reports without valid coordinates or altitude,
+NaN-free but impossible values (latitude beyond 90 deg, altitude outside
+[-1 km, 50 km], heading >= 360 deg, speeds faster than any aircraft), a report
+from the far past, and a new track when the table is full and the newcomer is
+farther away than every track already held (a flood of far-away addresses cannot
+push out a nearby intruder). Reports without valid heading or speed are kept as
+tracks with zero velocity in that plane and counted as ``no_velocity``.
+
+Storage is a fixed set of NumPy arrays of ``rta.max_tracks`` rows, so memory is
+bounded and prediction is vectorised over the whole table.
+"""
+
+import math
+from collections import Counter
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.geodesy import GeodeticOrigin
+from rta.filter.nearby import TrafficSnapshot
+
+__all__ = ["TrafficTable"]
+
+_NEEDED = mavlink2.ADSB_FLAGS_VALID_COORDS | mavlink2.ADSB_FLAGS_VALID_ALTITUDE
+_HORIZONTAL = mavlink2.ADSB_FLAGS_VALID_HEADING | mavlink2.ADSB_FLAGS_VALID_VELOCITY
+_MAX_HORIZONTAL_MPS = 600.0
+_MAX_VERTICAL_MPS = 150.0
+_ALTITUDE_RANGE_M = (-1000.0, 50_000.0)
+
+
+class TrafficTable:
+    """Bounded table of ADS-B tracks in the local NED frame.
+
+    Parameters
+    ----------
+    max_tracks : int
+        Capacity (``rta.max_tracks``).
+    timeout_s : float
+        Drop a track not heard for this long (vehicle clock).
+    """
+
+    def __init__(self, max_tracks: int, timeout_s: float) -> None:
+        self.max_tracks = max_tracks
+        self.timeout_s = timeout_s
+        self.origin: GeodeticOrigin | None = None
+        self.rejected: Counter[str] = Counter()
+        self.accepted = 0
+        self.degraded: Counter[str] = Counter()
+        self._icao = np.zeros(max_tracks, dtype=np.int64)
+        self._position = np.zeros((max_tracks, 3))
+        self._velocity = np.zeros((max_tracks, 3))
+        self._stamp = np.zeros(max_tracks)
+        self._used = np.zeros(max_tracks, dtype=bool)
+        self._slots: dict[int, int] = {}
+        self._free = list(range(max_tracks - 1, -1, -1))
+
+    def __len__(self) -> int:
+        return len(self._slots)
+
+    def set_origin(self, origin: GeodeticOrigin) -> None:
+        """Use a (new) NED origin; tracks in the old frame are dropped."""
+        if self.origin != origin:
+            self.clear()
+        self.origin = origin
+
+    def clear(self) -> None:
+        """Forget every track."""
+        self._slots.clear()
+        self._used[:] = False
+        self._free = list(range(self.max_tracks - 1, -1, -1))
+
+    def offer(
+        self, msg: mavlink2.MAVLink_message, t_s: float, own_position_ned_m: np.ndarray | None
+    ) -> str | None:
+        """Take one ADSB_VEHICLE received at vehicle time ``t_s``; returns the rejection reason."""
+        reason = self._check(msg)
+        if reason is None and self.origin is None:
+            reason = "no_origin"
+        if reason is not None:
+            self.rejected[reason] += 1
+            return reason
+        stamp = t_s - float(msg.tslc)
+        if stamp < t_s - self.timeout_s:
+            self.rejected["too_old"] += 1
+            return "too_old"
+        position = self.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.altitude / 1000.0)
+        velocity = self._velocity_of(msg)
+        slot = self._slots.get(msg.ICAO_address)
+        if slot is None:
+            slot = self._new_slot(position, own_position_ned_m, t_s)
+            if slot is None:
+                self.rejected["table_full"] += 1
+                return "table_full"
+            self._slots[msg.ICAO_address] = slot
+            self._icao[slot] = msg.ICAO_address
+            self._used[slot] = True
+        self._position[slot] = position
+        self._velocity[slot] = velocity
+        self._stamp[slot] = stamp
+        self.accepted += 1
+        return None
+
+    def _check(self, msg: mavlink2.MAVLink_message) -> str | None:
+        if msg.flags & _NEEDED != _NEEDED:
+            return "invalid_flags"
+        if msg.ICAO_address > 0xFFFFFF:
+            return "bad_icao"
+        if abs(msg.lat) > 900_000_000 or abs(msg.lon) > 1_800_000_000:
+            return "lat_lon_out_of_range"
+        altitude = msg.altitude / 1000.0
+        if not _ALTITUDE_RANGE_M[0] <= altitude <= _ALTITUDE_RANGE_M[1]:
+            return "altitude_out_of_range"
+        if msg.flags & _HORIZONTAL == _HORIZONTAL:
+            if msg.heading >= 36000:
+                return "heading_out_of_range"
+            if msg.hor_velocity / 100.0 > _MAX_HORIZONTAL_MPS:
+                return "speed_out_of_range"
+        if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID and (
+            abs(msg.ver_velocity / 100.0) > _MAX_VERTICAL_MPS
+        ):
+            return "speed_out_of_range"
+        return None
+
+    def _velocity_of(self, msg: mavlink2.MAVLink_message) -> np.ndarray:
+        velocity = np.zeros(3)
+        if msg.flags & _HORIZONTAL == _HORIZONTAL:
+            speed = msg.hor_velocity / 100.0
+            heading = math.radians(msg.heading / 100.0)
+            velocity[0] = speed * math.cos(heading)
+            velocity[1] = speed * math.sin(heading)
+        else:
+            self.degraded["no_velocity"] += 1
+        if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID:
+            velocity[2] = -msg.ver_velocity / 100.0
+        return velocity
+
+    def _new_slot(
+        self, position: np.ndarray, own_position: np.ndarray | None, t_s: float
+    ) -> int | None:
+        if self._free:
+            return self._free.pop()
+        self.expire(t_s)
+        if self._free:
+            return self._free.pop()
+        if own_position is None:
+            return None
+        slots = np.flatnonzero(self._used)
+        distances = np.linalg.norm(self._position[slots] - own_position, axis=1)
+        farthest = int(np.argmax(distances))
+        if distances[farthest] <= np.linalg.norm(position - own_position):
+            return None
+        slot = int(slots[farthest])
+        del self._slots[int(self._icao[slot])]
+        self.rejected["evicted_far_track"] += 1
+        return slot
+
+    def expire(self, t_s: float) -> int:
+        """Drop tracks not heard for ``timeout_s`` at vehicle time ``t_s``; returns how many."""
+        stale = np.flatnonzero(self._used & (t_s - self._stamp > self.timeout_s))
+        for slot in stale:
+            del self._slots[int(self._icao[slot])]
+            self._free.append(int(slot))
+        self._used[stale] = False
+        return len(stale)
+
+    def snapshot(self, t_s: float) -> TrafficSnapshot:
+        """Every live track predicted to vehicle time ``t_s`` with constant velocity."""
+        if not self._slots:
+            return TrafficSnapshot.empty()
+        slots = np.flatnonzero(self._used & (t_s - self._stamp <= self.timeout_s))
+        dt = (t_s - self._stamp[slots])[:, None]
+        return TrafficSnapshot(
+            self._icao[slots].copy(),
+            self._position[slots] + dt * self._velocity[slots],
+            self._velocity[slots].copy(),
+        )

@@ -1,0 +1,171 @@
+"""``rta loopback``: the mock autopilot and the daemon as two processes on 127.0.0.1.
+
+Both processes get a copy of the mission file with the link on a free loopback UDP
+port (the autopilot listens, the daemon connects) and, with ``--filter``, the
+filter name replaced. The command waits for the autopilot to finish the flight
+(bounded by a time-out), stops the daemon by its process id, and returns the
+autopilot's ground-truth result.
+"""
+
+import json
+import logging
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from fixedwing.errors import FixedWingError
+from fixedwing.mission import Mission
+from sim_autopilot.metrics import write_result
+
+__all__ = [
+    "LoopbackError",
+    "LoopbackRun",
+    "free_udp_port",
+    "loopback_command",
+    "run_loopback",
+    "write_mission",
+]
+
+log = logging.getLogger("rta.loopback")
+
+_STOP_GRACE_S = 5.0
+
+
+class LoopbackError(FixedWingError, RuntimeError):
+    """A loopback process failed or the flight did not end in time."""
+
+
+@dataclass(frozen=True)
+class LoopbackRun:
+    """A finished loopback flight."""
+
+    result: dict
+    trace_path: Path | None
+    log_dir: Path
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def write_mission(mission: Mission, path: Path) -> Path:
+    """Write ``mission`` as a mission file that loads back to the same mission."""
+    data = mission.model_dump(mode="json", by_alias=True)
+    key = mission.mavlink.signing_key_file
+    if key is not None and not Path(key).is_absolute() and mission.source is not None:
+        data["mavlink"]["signing_key_file"] = str((mission.source.parent / key).resolve())
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def run_loopback(
+    mission: Mission,
+    work_dir: Path,
+    lockstep: bool = True,
+    speed: float | None = None,
+    log_dir: Path | None = None,
+    trace: bool = False,
+    timeout_s: float | None = None,
+) -> LoopbackRun:
+    """Fly ``mission`` with both processes on loopback UDP; see the module docstring."""
+    port = free_udp_port()
+    link = mission.mavlink.model_copy(
+        update={"autopilot_url": f"udpin:127.0.0.1:{port}", "rta_url": f"udpout:127.0.0.1:{port}"}
+    )
+    config = write_mission(mission.model_copy(update={"mavlink": link}), work_dir / "mission.yaml")
+    result_path = work_dir / "result.json"
+    trace_path = work_dir / "trace.npz" if trace else None
+    log_dir = log_dir or work_dir / "logs"
+    autopilot_cmd = [
+        sys.executable,
+        "-m",
+        "sim_autopilot",
+        "--config",
+        str(config),
+        "--result",
+        str(result_path),
+        "--lockstep" if lockstep else "--no-lockstep",
+    ]
+    if speed is not None:
+        autopilot_cmd += ["--speed", str(speed)]
+    if trace_path is not None:
+        autopilot_cmd += ["--trace", str(trace_path)]
+    daemon_cmd = [
+        sys.executable,
+        "-m",
+        "rta",
+        "daemon",
+        "--config",
+        str(config),
+        "--log-dir",
+        str(log_dir),
+    ]
+    if timeout_s is None:
+        pace = 1.0 if lockstep else 1.0 / (speed or 1.0)
+        timeout_s = 60.0 + 2.0 * mission.sim.duration_s * pace
+    log_dir.mkdir(parents=True, exist_ok=True)
+    with (
+        (log_dir / "daemon.log").open("w") as daemon_log,
+        (log_dir / "autopilot.log").open("w") as autopilot_log,
+    ):
+        daemon = subprocess.Popen(daemon_cmd, stdout=subprocess.DEVNULL, stderr=daemon_log)
+        try:
+            autopilot = subprocess.Popen(
+                autopilot_cmd, stdout=subprocess.DEVNULL, stderr=autopilot_log
+            )
+            try:
+                code = autopilot.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired as exc:
+                _stop(autopilot)
+                raise LoopbackError(f"the flight did not end within {timeout_s:.0f} s") from exc
+            if code != 0 or not result_path.exists():
+                raise LoopbackError(
+                    f"sim-autopilot exited with code {code}; see {log_dir}/autopilot.log"
+                )
+        finally:
+            daemon_code = _stop(daemon)
+    if daemon_code not in (0, -signal.SIGTERM):
+        raise LoopbackError(f"rta daemon exited with code {daemon_code}; see {log_dir}/daemon.log")
+    return LoopbackRun(json.loads(result_path.read_text()), trace_path, log_dir)
+
+
+def _stop(process: subprocess.Popen) -> int:
+    """Stop one child by its process id: SIGTERM, then SIGKILL after a grace period."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout=_STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            log.warning("process %d did not stop on SIGTERM: killing it", process.pid)
+            process.kill()
+            process.wait()
+    return process.returncode
+
+
+def loopback_command(mission: Mission, result: Path | None, plot: Path | None, **options) -> dict:
+    """What ``rta loopback`` does: run, write the result, plot; returns the result."""
+    with tempfile.TemporaryDirectory(prefix="rta-loopback-") as tmp:
+        started = time.monotonic()
+        run = run_loopback(mission, Path(tmp), trace=plot is not None, **options)
+        log.info("loopback flight took %.1f s", time.monotonic() - started)
+        if result is not None:
+            write_result(run.result, result)
+        if plot is not None:
+            import numpy as np
+
+            from rta.plot import plot_flight
+
+            with np.load(run.trace_path) as data:
+                trace = {k: data[k] for k in data.files}
+            plot_flight(mission, trace, run.result, plot)
+        return run.result

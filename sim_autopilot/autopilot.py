@@ -1,0 +1,272 @@
+"""The mock autopilot process: the flight, on a MAVLink link, in real time or lockstep.
+
+Life cycle: :meth:`MockAutopilot.run` connects, waits (bounded) for the RTA before
+take-off, flies one control step at a time and writes the result when the flight
+ends or a stop is requested (signal handlers only call :meth:`request_stop`).
+
+One control step at simulated time ``t_k`` (every ``1 / sim.telemetry_hz``):
+
+1. send ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and VFR_HUD for ``t_k``,
+   then the due ADSB_VEHICLE messages (traffic at ``t_k``), then ATTITUDE_TARGET
+   with ``time_boot_ms = t_k``: the nominal setpoint the RTA answers;
+2. read the link until the step's deadline, offering every SET_ATTITUDE_TARGET to
+   the :class:`~sim_autopilot.offboard.OffboardGate`;
+3. fly the control period with the RTA's setpoint if it is fresh, else with the
+   nominal one (and count a failsafe event when control is lost).
+
+The deadline (DESIGN.md section 6): in real time, the wall-clock instant of
+``t_{k+1}`` (divided by ``--speed``). In lockstep, the step ends as soon as the RTA's
+answer to this ATTITUDE_TARGET arrives, or after ``sim.lockstep_timeout_s`` (a
+missed step). After a miss the wait is cut to :data:`RETRY_WAIT_S` until an answer
+is on time again, and while no RTA HEARTBEAT has been heard for
+:data:`RTA_SILENCE_S` the autopilot does not wait at all, so a dead RTA costs
+seconds, not minutes; a restarted one is waited for again.
+"""
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing import dubins
+from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.mission import Mission
+from fixedwing.thrust import ThrustMap
+from mavio import MavEndpoint
+from sim_autopilot import telemetry
+from sim_autopilot.flight import Flight
+from sim_autopilot.metrics import write_result
+from sim_autopilot.offboard import OffboardGate
+
+__all__ = ["AutopilotOptions", "MockAutopilot", "RETRY_WAIT_S", "RTA_SILENCE_S"]
+
+log = logging.getLogger("sim_autopilot")
+
+RETRY_WAIT_S = 0.02
+RTA_SILENCE_S = 2.0
+_PREFLIGHT_REPEAT_S = 0.2
+_HEARTBEAT_PERIOD_S = 1.0
+_INFEASIBLE_NAME = "RTA_INFEAS"
+
+
+@dataclass(frozen=True)
+class AutopilotOptions:
+    """How to run the mock autopilot (the ``sim-autopilot`` command line).
+
+    Attributes
+    ----------
+    listen_url : str
+        pymavlink-style URL of the link (``udpin:127.0.0.1:14560``).
+    lockstep : bool
+        Advance only when the RTA has answered (or timed out).
+    speed : float
+        Real-time factor when not in lockstep.
+    wait_rta_s : float
+        Longest wall-clock wait for the RTA's first answer before take-off.
+    result_path, trace_path : Path or None
+        Where to write the result JSON and the ``.npz`` trace.
+    signing_key : bytes or None
+        MAVLink 2 signing key; unsigned or wrongly signed input is then dropped.
+    """
+
+    listen_url: str
+    lockstep: bool
+    speed: float = 1.0
+    wait_rta_s: float = 0.0
+    result_path: Path | None = None
+    trace_path: Path | None = None
+    signing_key: bytes | None = None
+
+
+class MockAutopilot:
+    """A simulated fixed-wing autopilot on a MAVLink link.
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission file (both processes read the same one).
+    options : AutopilotOptions
+        Link and pacing.
+    """
+
+    def __init__(self, mission: Mission, options: AutopilotOptions) -> None:
+        self.mission = mission
+        self.options = options
+        self.flight = Flight(mission)
+        ids = mission.mavlink
+        self.origin = GeodeticOrigin(
+            mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m
+        )
+        thrust = mission.vehicle.thrust
+        self.thrust_map = ThrustMap(
+            thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2
+        )
+        self.gate = OffboardGate(
+            ids.system_id,
+            ids.autopilot_component_id,
+            ids.rta_component_id,
+            mission.sim.offboard_timeout_s,
+            self.thrust_map,
+        )
+        self.link = MavEndpoint(
+            options.listen_url,
+            ids.system_id,
+            ids.autopilot_component_id,
+            signing_key=options.signing_key,
+        )
+        self.rta_infeasible_steps = 0
+        self._stop = False
+        self._last_rta_heard = -math.inf
+        self._on_time = True
+        self._last_heartbeat = -math.inf
+        self._adsb_every = max(
+            1, round(1.0 / (mission.sim.adsb_hz * self.flight.period_steps * mission.sim.dt_s))
+        )
+        self._step = 0
+        self._applied = np.zeros(3)
+
+    def request_stop(self) -> None:
+        """Ask the loop to end after the current step (safe from a signal handler)."""
+        self._stop = True
+
+    def run(self) -> dict:
+        """Fly the mission; returns the result document (also written if asked)."""
+        try:
+            self._preflight()
+            wall_start = time.monotonic()
+            while not self.flight.done and not self._stop:
+                self._control_step(wall_start)
+            result = self.result()
+            if self.options.result_path is not None:
+                write_result(result, self.options.result_path)
+            if self.options.trace_path is not None:
+                self.flight.save_trace(self.options.trace_path)
+            self._send(
+                telemetry.statustext(self.link.mav, mavlink2.MAV_SEVERITY_INFO, "flight complete")
+            )
+            return result
+        finally:
+            self.link.close()
+
+    def result(self) -> dict:
+        """The ground-truth result, with the link's and the gate's counters."""
+        recorder = self.flight.recorder
+        recorder.failsafe_events = self.gate.failsafe_events
+        recorder.infeasible_steps = self.rta_infeasible_steps
+        result = self.flight.result(self.mission.rta.filter)
+        result["setpoints_accepted"] = self.gate.accepted
+        result["setpoints_rejected"] = dict(self.gate.rejected)
+        result["link"] = dict(self.link.counters)
+        result["lockstep"] = self.options.lockstep
+        return result
+
+    # -- steps -------------------------------------------------------------------------------
+
+    def _preflight(self) -> None:
+        """Before t = 0, repeat the first step's messages until the RTA answers (bounded)."""
+        deadline = time.monotonic() + self.options.wait_rta_s
+        nominal = self.flight.nominal()
+        while not self._stop and time.monotonic() < deadline:
+            self._send_step(nominal, heartbeat_due=True)
+            if self._read_until(time.monotonic() + _PREFLIGHT_REPEAT_S, answer_ms=0):
+                log.info("RTA answered: taking off")
+                return
+        if self.options.wait_rta_s > 0:
+            log.warning(
+                "no answer from the RTA after %.1f s: flying own setpoints", self.options.wait_rta_s
+            )
+
+    def _control_step(self, wall_start: float) -> None:
+        flight = self.flight
+        nominal = flight.nominal()
+        t_ms = flight.time_boot_ms
+        heartbeat_due = time.monotonic() - self._last_heartbeat >= _HEARTBEAT_PERIOD_S
+        self._send_step(nominal, heartbeat_due)
+        if self.options.lockstep:
+            answered = self._read_until(time.monotonic() + self._lockstep_wait(), answer_ms=t_ms)
+        else:
+            next_t = (self._step + 1) * flight.period_steps * flight.dt_s
+            answered = self._read_until(wall_start + next_t / self.options.speed, answer_ms=t_ms)
+        if not answered and self.gate.accepted:
+            flight.recorder.rta_missed_steps += 1
+        self._on_time = answered
+        command = self.gate.command(flight.t_s)
+        transition = self.gate.update(flight.t_s)
+        if transition is not None:
+            severity = (
+                mavlink2.MAV_SEVERITY_INFO
+                if transition.offboard
+                else mavlink2.MAV_SEVERITY_CRITICAL
+            )
+            log.log(logging.INFO if transition.offboard else logging.WARNING, "%s", transition.text)
+            self._send(telemetry.statustext(self.link.mav, severity, transition.text))
+        self._applied = flight.fly(nominal.u if command is None else command, nominal)
+        self._step += 1
+
+    def _lockstep_wait(self) -> float:
+        if time.monotonic() - self._last_rta_heard > RTA_SILENCE_S:
+            return 0.0
+        if self._on_time:
+            return self.mission.sim.lockstep_timeout_s
+        return min(RETRY_WAIT_S, self.mission.sim.lockstep_timeout_s)
+
+    def _send_step(self, nominal, heartbeat_due: bool) -> None:
+        flight = self.flight
+        mav = self.link.mav
+        t_ms = flight.time_boot_ms
+        x = flight.x
+        if heartbeat_due:
+            self._last_heartbeat = time.monotonic()
+            self._send(telemetry.heartbeat(mav, self.gate.offboard))
+            for msg in telemetry.origin_messages(mav, self.origin, t_ms * 1000):
+                self._send(msg)
+        rates = np.array([self._applied[1], self._applied[2], dubins.coordinated_yaw_rate(x)])
+        thrust = self.thrust_map.thrust_from_accel(self._applied[0])
+        for msg in telemetry.state_messages(mav, t_ms, x, rates, thrust, self.origin):
+            self._send(msg)
+        if self._step % self._adsb_every == 0:
+            icao, positions, velocities = flight.world.traffic_state(flight.t_s)
+            for aircraft, position, velocity in zip(
+                flight.world.traffic, positions, velocities, strict=True
+            ):
+                self._send(
+                    telemetry.adsb_vehicle(
+                        mav, aircraft.icao, aircraft.callsign, position, velocity, self.origin
+                    )
+                )
+        limited = flight.plant.limit(nominal.u)
+        self._send(
+            telemetry.attitude_target(
+                mav, t_ms, x, limited, nominal.yaw_rate_radps, self.thrust_map
+            )
+        )
+
+    def _read_until(self, deadline: float, answer_ms: int) -> bool:
+        """Handle input until ``deadline`` (wall clock); in lockstep stop at the answer."""
+        answered = False
+        while True:
+            remaining = deadline - time.monotonic()
+            for msg in self.link.poll(max(remaining, 0.0)):
+                answered |= self._handle(msg, answer_ms)
+            if self._stop or time.monotonic() >= deadline or (answered and self.options.lockstep):
+                return answered
+
+    def _handle(self, msg: mavlink2.MAVLink_message, answer_ms: int) -> bool:
+        """Dispatch one message; True when it is the accepted answer to ``answer_ms``."""
+        kind = msg.get_type()
+        if self.gate.is_rta(msg):
+            self._last_rta_heard = time.monotonic()
+        if kind == "SET_ATTITUDE_TARGET":
+            return self.gate.offer(msg, self.flight.t_s) and msg.time_boot_ms == answer_ms
+        if kind == "NAMED_VALUE_INT" and self.gate.is_rta(msg):
+            name = msg.name.decode("ascii", "replace") if isinstance(msg.name, bytes) else msg.name
+            if name.rstrip("\x00") == _INFEASIBLE_NAME:
+                self.rta_infeasible_steps = max(self.rta_infeasible_steps, int(msg.value))
+        return False
+
+    def _send(self, msg: mavlink2.MAVLink_message) -> None:
+        self.link.send(msg)

@@ -1,0 +1,109 @@
+"""The ``sim-autopilot`` command line (DESIGN.md section 9).
+
+Exit codes: 0 the flight ended (or was stopped) and its result was written, 1 the
+run failed (for example the link could not be opened), 2 bad usage or configuration.
+"""
+
+import argparse
+import json
+import logging
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from fixedwing.errors import ConfigError, FixedWingError
+from fixedwing.mission import Mission, load_mission
+from mavio import SigningError, load_signing_key
+from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
+
+__all__ = ["main", "signing_key_for"]
+
+log = logging.getLogger("sim_autopilot")
+
+DEFAULT_LOCKSTEP_WAIT_S = 30.0
+
+
+def signing_key_for(mission: Mission) -> bytes | None:
+    """The mission's signing key; a relative path is taken from the mission file's folder."""
+    name = mission.mavlink.signing_key_file
+    if name is None:
+        return None
+    path = Path(name)
+    if not path.is_absolute() and mission.source is not None:
+        path = mission.source.parent / path
+    return load_signing_key(path)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sim-autopilot",
+        description="Mock fixed-wing autopilot: Dubins physics behind a MAVLink 2 link.",
+    )
+    parser.add_argument("--config", required=True, help="mission YAML file")
+    parser.add_argument("--listen", help="link URL (default: mavlink.autopilot_url)")
+    parser.add_argument(
+        "--lockstep",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="advance only on the RTA's answers (default: sim.lockstep)",
+    )
+    parser.add_argument("--speed", type=float, help="real-time factor (not with --lockstep)")
+    parser.add_argument("--result", help="write the result JSON here at the end")
+    parser.add_argument("--trace", help="write the flight's trace (.npz) here at the end")
+    parser.add_argument(
+        "--wait-rta",
+        type=float,
+        help=f"seconds to wait for the RTA before take-off "
+        f"(default {DEFAULT_LOCKSTEP_WAIT_S:g} in lockstep, 0 in real time)",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the mock autopilot; returns the process exit code."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        mission = load_mission(args.config)
+        lockstep = mission.sim.lockstep if args.lockstep is None else args.lockstep
+        if args.speed is not None and (lockstep or not args.speed > 0):
+            parser.error("--speed needs a positive factor and real time (--no-lockstep)")
+        options = AutopilotOptions(
+            listen_url=args.listen or mission.mavlink.autopilot_url,
+            lockstep=lockstep,
+            speed=args.speed or 1.0,
+            wait_rta_s=args.wait_rta
+            if args.wait_rta is not None
+            else (DEFAULT_LOCKSTEP_WAIT_S if lockstep else 0.0),
+            result_path=Path(args.result) if args.result else None,
+            trace_path=Path(args.trace) if args.trace else None,
+            signing_key=signing_key_for(mission),
+        )
+        autopilot = MockAutopilot(mission, options)
+    except (ConfigError, SigningError) as exc:
+        log.error("%s", exc)
+        return 2
+    except (FixedWingError, OSError) as exc:
+        log.error("%s", exc)
+        return 1
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: autopilot.request_stop())
+    log.info(
+        "flying %s on %s (%s)",
+        mission.name,
+        options.listen_url,
+        "lockstep" if lockstep else f"real time x{options.speed:g}",
+    )
+    result = autopilot.run()
+    summary = {
+        k: result[k] for k in ("scenario", "collision", "min_separation_m", "failsafe_events")
+    }
+    log.info("flight ended: %s", json.dumps(summary))
+    return 0
