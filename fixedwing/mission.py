@@ -136,6 +136,11 @@ class Sim(_Section):
         """Seconds between two setpoints (a whole number of physics steps)."""
         return self.control_period_steps * self.dt_s
 
+    @property
+    def adsb_period_steps(self) -> int:
+        """Setpoint periods between two ADS-B reports of each aircraft (at least 1)."""
+        return max(1, round(1.0 / (self.adsb_hz * self.control_period_s)))
+
 
 class InitialState(_Section):
     """Own aircraft at t = 0."""

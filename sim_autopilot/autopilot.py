@@ -32,12 +32,12 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fixedwing import dubins
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
 from fixedwing.thrust import ThrustMap
 from mavio import MavEndpoint
 from sim_autopilot import telemetry
+from sim_autopilot.controller import NominalCommand
 from sim_autopilot.flight import Flight
 from sim_autopilot.metrics import write_result
 from sim_autopilot.offboard import OffboardGate
@@ -123,9 +123,6 @@ class MockAutopilot:
         self._last_rta_heard = -math.inf
         self._on_time = True
         self._last_heartbeat = -math.inf
-        self._adsb_every = max(
-            1, round(1.0 / (mission.sim.adsb_hz * self.flight.period_steps * mission.sim.dt_s))
-        )
         self._step = 0
         self._applied = np.zeros(3)
 
@@ -214,36 +211,17 @@ class MockAutopilot:
             return self.mission.sim.lockstep_timeout_s
         return min(RETRY_WAIT_S, self.mission.sim.lockstep_timeout_s)
 
-    def _send_step(self, nominal, heartbeat_due: bool) -> None:
-        flight = self.flight
+    def _send_step(self, nominal: NominalCommand, heartbeat_due: bool) -> None:
         mav = self.link.mav
-        t_ms = flight.time_boot_ms
-        x = flight.x
         if heartbeat_due:
             self._last_heartbeat = time.monotonic()
             self._send(telemetry.heartbeat(mav, self.gate.offboard))
-            for msg in telemetry.origin_messages(mav, self.origin, t_ms * 1000):
+            for msg in telemetry.origin_messages(mav, self.origin, self.flight.time_boot_ms * 1000):
                 self._send(msg)
-        rates = np.array([self._applied[1], self._applied[2], dubins.coordinated_yaw_rate(x)])
-        thrust = self.thrust_map.thrust_from_accel(self._applied[0])
-        for msg in telemetry.state_messages(mav, t_ms, x, rates, thrust, self.origin):
+        for msg in telemetry.step_messages(
+            mav, self.flight, nominal, self._applied, self._step, self.origin, self.thrust_map
+        ):
             self._send(msg)
-        if self._step % self._adsb_every == 0:
-            icao, positions, velocities = flight.world.traffic_state(flight.t_s)
-            for aircraft, position, velocity in zip(
-                flight.world.traffic, positions, velocities, strict=True
-            ):
-                self._send(
-                    telemetry.adsb_vehicle(
-                        mav, aircraft.icao, aircraft.callsign, position, velocity, self.origin
-                    )
-                )
-        limited = flight.plant.limit(nominal.u)
-        self._send(
-            telemetry.attitude_target(
-                mav, t_ms, x, limited, nominal.yaw_rate_radps, self.thrust_map
-            )
-        )
 
     def _read_until(self, deadline: float, answer_ms: int) -> bool:
         """Handle input until ``deadline`` (wall clock); in lockstep stop at the answer."""

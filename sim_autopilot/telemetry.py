@@ -13,6 +13,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing import dubins
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.thrust import ThrustMap
+from sim_autopilot.controller import NominalCommand
+from sim_autopilot.flight import Flight
 
 __all__ = [
     "ADSB_FLAGS",
@@ -24,6 +26,7 @@ __all__ = [
     "attitude_target",
     "adsb_vehicle",
     "statustext",
+    "step_messages",
 ]
 
 ADSB_FLAGS = (
@@ -195,3 +198,37 @@ def adsb_vehicle(
 def statustext(mav: mavlink2.MAVLink, severity: int, text: str) -> mavlink2.MAVLink_message:
     """STATUSTEXT with the text cut to MAVLink's 50 bytes."""
     return mav.statustext_encode(severity, text.encode("ascii", "replace")[:50])
+
+
+def step_messages(
+    mav: mavlink2.MAVLink,
+    flight: Flight,
+    nominal: NominalCommand,
+    applied: np.ndarray,
+    step: int,
+    origin: GeodeticOrigin,
+    thrust_map: ThrustMap,
+) -> list[mavlink2.MAVLink_message]:
+    """Everything the autopilot sends at one control step, in order.
+
+    State telemetry first (so a receiver knows the step's time), then the ADS-B
+    reports due at this step (traffic at the same instant), then ATTITUDE_TARGET,
+    the setpoint the RTA answers. ``applied`` is the input being flown, for the
+    reported rates and throttle.
+    """
+    t_ms = flight.time_boot_ms
+    x = flight.x
+    rates = np.array([applied[1], applied[2], dubins.coordinated_yaw_rate(x)])
+    thrust = thrust_map.thrust_from_accel(applied[0])
+    out = state_messages(mav, t_ms, x, rates, thrust, origin)
+    if step % flight.mission.sim.adsb_period_steps == 0:
+        _, positions, velocities = flight.world.traffic_state(flight.t_s)
+        for aircraft, position, velocity in zip(
+            flight.world.traffic, positions, velocities, strict=True
+        ):
+            out.append(
+                adsb_vehicle(mav, aircraft.icao, aircraft.callsign, position, velocity, origin)
+            )
+    limited = flight.plant.limit(nominal.u)
+    out.append(attitude_target(mav, t_ms, x, limited, nominal.yaw_rate_radps, thrust_map))
+    return out

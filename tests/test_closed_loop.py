@@ -53,7 +53,8 @@ def test_there_are_scenarios_of_every_kind():
 def test_every_scenario_collides_without_a_filter(path):
     result = run(path, "none").result
     assert result["collision"] is True
-    assert result["control_effort"] == 0.0 and result["intervention_s"] == 0.0
+    # the unfiltered command only carries the wire's float32 rounding
+    assert result["control_effort"] < 1e-12 and result["intervention_s"] == 0.0
 
 
 @pytest.mark.parametrize("filter_name", AVOIDING_FILTERS)

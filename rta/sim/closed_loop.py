@@ -1,17 +1,30 @@
 """``rta sim``: the closed loop in one process, no sockets.
 
-The mock autopilot's flight (plant, nominal controller, ground truth) and the
-safety filter run in one loop at the setpoint rate. The filter sees traffic as it
-would over ADS-B: positions and velocities at the setpoint's instant, with the
-radius the RTA assumes (``rta.traffic_radius_m``), not the true one.
+The same pieces as ``rta loopback``, with messages handed over in memory: the mock
+autopilot's flight (plant, nominal controller, ground truth) produces each control
+step's messages (:func:`sim_autopilot.telemetry.step_messages`), the daemon's
+:class:`~rta.daemon.core.RTACore` answers them, and the autopilot's
+:class:`~sim_autopilot.offboard.OffboardGate` decides what is flown. Every message
+is rounded as the wire rounds it (:func:`rta.sim.wire.across_the_wire`), so the
+filter sees exactly what the daemon would see in a lockstep loopback run: float32
+telemetry, degE7/mm/cm ADS-B reports at ``sim.adsb_hz`` predicted with constant
+velocity, and the radius the RTA assumes for traffic.
 """
 
 from dataclasses import dataclass
 
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
-from rta.filter.nearby import TrafficSnapshot
-from rta.filter.safety_filter import FilterResult, SafetyFilter
+from fixedwing.thrust import ThrustMap
+from rta.daemon.core import RTACore
+from rta.filter.safety_filter import FilterResult
+from rta.sim.wire import across_the_wire
+from sim_autopilot import telemetry
 from sim_autopilot.flight import Flight
+from sim_autopilot.offboard import OffboardGate
 
 __all__ = ["SimulationRun", "simulate"]
 
@@ -34,21 +47,44 @@ def simulate(mission: Mission, keep_steps: bool = False) -> SimulationRun:
         Keep every :class:`FilterResult` (for plots of ``h(t)``); off by default.
     """
     flight = Flight(mission)
-    safety = SafetyFilter.from_mission(mission)
+    core = RTACore(mission)
+    ids = mission.mavlink
+    mav = mavlink2.MAVLink(None, ids.system_id, ids.autopilot_component_id)
+    thrust = mission.vehicle.thrust
+    thrust_map = ThrustMap(thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2)
+    gate = OffboardGate(
+        ids.system_id,
+        ids.autopilot_component_id,
+        ids.rta_component_id,
+        mission.sim.offboard_timeout_s,
+        thrust_map,
+    )
+    o = mission.origin
+    origin = GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
+    for msg in telemetry.origin_messages(mav, origin, 0):
+        _deliver(core, msg, gate, flight.t_s)
     steps: list[FilterResult] = []
+    applied = np.zeros(3)
+    step = 0
     while not flight.done:
         nominal = flight.nominal()
-        icao, positions, velocities = flight.world.traffic_state(flight.t_s)
-        outcome = safety.step(
-            flight.t_s,
-            flight.x,
-            nominal.u,
-            nominal.yaw_rate_radps,
-            TrafficSnapshot(icao, positions, velocities),
-        )
-        if outcome.infeasible:
-            flight.recorder.infeasible_steps += 1
-        if keep_steps:
-            steps.append(outcome)
-        flight.fly(outcome.u, nominal)
+        messages = telemetry.step_messages(mav, flight, nominal, applied, step, origin, thrust_map)
+        for msg in messages:
+            _deliver(core, msg, gate, flight.t_s)
+            if keep_steps and core.last_answer is not None:
+                steps.append(core.last_answer.result)
+        command = gate.command(flight.t_s)
+        gate.update(flight.t_s)
+        applied = flight.fly(nominal.u if command is None else command, nominal)
+        step += 1
+    flight.recorder.infeasible_steps = core.infeasible_steps
+    flight.recorder.failsafe_events = gate.failsafe_events
     return SimulationRun(flight.result(mission.rta.filter), flight, steps)
+
+
+def _deliver(core: RTACore, msg: mavlink2.MAVLink_message, gate: OffboardGate, t_s: float) -> None:
+    """Autopilot to RTA and the RTA's setpoint back, as the wire would carry them."""
+    ids = core.mission.mavlink
+    for reply in core.handle(across_the_wire(msg, ids.system_id, ids.autopilot_component_id)):
+        if reply.get_type() == "SET_ATTITUDE_TARGET":
+            gate.offer(across_the_wire(reply, ids.system_id, ids.rta_component_id), t_s)

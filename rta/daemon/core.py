@@ -1,0 +1,235 @@
+"""What the daemon does with each message, without a link: the RTA's decision logic.
+
+:class:`RTACore` takes received messages and returns the messages to send; the
+service (:mod:`rta.daemon.service`) owns the link, the logs and the clock, and
+``rta sim`` drives the same core in one process. So the daemon and the in-process
+simulation cannot disagree about what the filter sees.
+
+Whom it listens to: own-state telemetry, the NED origin and ATTITUDE_TARGET only
+from the configured autopilot (system and component id); ADSB_VEHICLE from any
+component of the vehicle's system (an ADS-B receiver, or the autopilot forwarding
+one); every other sender of those messages is counted as ``spoofed_source``.
+
+For each ATTITUDE_TARGET (DESIGN.md section 6): once the NED origin is known and
+the own state is complete and no older than ``rta.stale_after_s`` on the vehicle's
+clock, the setpoint is filtered and a SET_ATTITUDE_TARGET for the autopilot is
+returned, echoing its ``time_boot_ms``. Otherwise nothing is returned, so the
+autopilot's own failsafe acts; the reason is counted, logged and reported once
+per episode in a STATUSTEXT. NAMED_VALUE_INT ``RTA_INFEAS`` carries the running
+count of infeasible setpoints (each setpoint time counted once) whenever it grows.
+"""
+
+import logging
+import math
+import time
+from collections import Counter
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing import dubins
+from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.mission import Mission
+from fixedwing.thrust import ThrustMap
+from rta.daemon.frame import mission_in_frame
+from rta.daemon.own_state import OwnState
+from rta.daemon.setpoints import AutopilotSetpoints, DesiredSetpoint, SetpointSource
+from rta.daemon.traffic import TrafficTable
+from rta.filter.safety_filter import FilterResult, SafetyFilter
+
+__all__ = ["INFEASIBLE_VALUE_NAME", "Answer", "RTACore"]
+
+log = logging.getLogger("rta.daemon")
+
+INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
+_REPORT_PERIOD_S = 2.0
+_OWN_STATE_TYPES = frozenset({"ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD"})
+_AUTOPILOT_ONLY = _OWN_STATE_TYPES | {
+    "ATTITUDE_TARGET",
+    "GPS_GLOBAL_ORIGIN",
+    "HOME_POSITION",
+    "GLOBAL_POSITION_INT",
+    "HEARTBEAT",
+}
+_TYPE_MASK = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+
+
+class Answer:
+    """One filtered setpoint: what was asked, what the filter did."""
+
+    __slots__ = ("setpoint", "result")
+
+    def __init__(self, setpoint: DesiredSetpoint, result: FilterResult) -> None:
+        self.setpoint = setpoint
+        self.result = result
+
+
+class RTACore:
+    """The RTA's message handling for one aircraft.
+
+    Parameters
+    ----------
+    mission : Mission
+        The mission file (filter, vehicle, map, identities).
+    """
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        ids = mission.mavlink
+        self.system_id = ids.system_id
+        self.autopilot_component_id = ids.autopilot_component_id
+        thrust = mission.vehicle.thrust
+        self.thrust_map = ThrustMap(
+            thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2
+        )
+        self.encoder = mavlink2.MAVLink(None, ids.system_id, ids.rta_component_id)
+        self.source: SetpointSource = AutopilotSetpoints(self.thrust_map)
+        self.own = OwnState()
+        self.traffic = TrafficTable(mission.rta.max_tracks, mission.rta.track_timeout_s)
+        self.stale_after_s = mission.rta.stale_after_s
+        self.origin: GeodeticOrigin | None = None
+        self.filter: SafetyFilter | None = None
+        self.counters: Counter[str] = Counter()
+        self.infeasible_steps = 0
+        self.last_answer: Answer | None = None
+        self.holding: str | None = None
+        self._last_infeasible_ms: int | None = None
+        self._intervening = False
+        self._reported: dict[str, float] = {}
+
+    def handle(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
+        """Act on one received message; returns what to send in reply (often nothing)."""
+        self.last_answer = None
+        kind = msg.get_type()
+        if kind == "ADSB_VEHICLE":
+            self._traffic(msg)
+            return []
+        if kind not in _AUTOPILOT_ONLY:
+            return []
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != (
+            self.system_id,
+            self.autopilot_component_id,
+        ):
+            self.count(
+                "spoofed_source",
+                f"{kind} from {msg.get_srcSystem()}/{msg.get_srcComponent()} ignored",
+            )
+            return []
+        time_boot_ms = getattr(msg, "time_boot_ms", None)
+        if time_boot_ms is not None and self.own.observe_time(time_boot_ms):
+            log.warning("autopilot clock went back: it restarted; state and traffic dropped")
+            self.traffic.clear()
+        if kind in _OWN_STATE_TYPES:
+            if not self.own.offer(msg):
+                self.count("bad_own_state", f"{kind} rejected: {dict(self.own.rejected)}")
+        elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+            self._set_origin(msg)
+        elif kind == self.source.message_type:
+            setpoint = self.source.offer(msg)
+            if setpoint is None:
+                self.count("bad_setpoint", f"{kind} rejected: {dict(self.source.rejected)}")
+            else:
+                return self.answer(setpoint)
+        return []
+
+    def _traffic(self, msg: mavlink2.MAVLink_message) -> None:
+        if msg.get_srcSystem() != self.system_id:
+            self.count("spoofed_source", f"ADSB_VEHICLE from system {msg.get_srcSystem()}")
+            return
+        now = self.own.latest_vehicle_time_s
+        own = self.own.sample(now)
+        reason = self.traffic.offer(msg, now, None if own is None else own.x[0:3])
+        if reason is not None:
+            self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
+
+    def _set_origin(self, msg: mavlink2.MAVLink_message) -> None:
+        lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
+        if not (abs(lat) <= 90.0 and abs(lon) <= 180.0 and abs(alt) < 20_000.0):
+            self.count("bad_origin", f"{msg.get_type()} with an impossible origin ignored")
+            return
+        if self.origin is not None:
+            if msg.get_type() == "HOME_POSITION" or np.allclose(
+                self.origin.to_ned(lat, lon, alt), 0.0, atol=0.05
+            ):
+                return
+            log.warning("NED origin moved to %.7f %.7f %.1f m: traffic dropped", lat, lon, alt)
+        self.origin = GeodeticOrigin(lat, lon, alt)
+        self.traffic.set_origin(self.origin)
+        self.filter = SafetyFilter.from_mission(mission_in_frame(self.mission, self.origin))
+        log.info("NED origin %.7f %.7f %.1f m", lat, lon, alt)
+
+    def answer(self, setpoint: DesiredSetpoint) -> list[mavlink2.MAVLink_message]:
+        """Filter one setpoint; the reply, or a hold (nothing to the autopilot) and why."""
+        t_s = setpoint.time_boot_ms / 1000.0
+        sample = self.own.sample(t_s)
+        if self.filter is None:
+            return self.hold("no_origin", "waiting for the NED origin")
+        if sample is None:
+            return self.hold("no_state", "own state incomplete")
+        if abs(sample.age_s) > self.stale_after_s:
+            return self.hold("stale_state", f"own state {sample.age_s:.2f} s old")
+        if self.holding is not None:
+            log.info("own state fresh again: filtering")
+            self.holding = None
+        result = self.filter.step(
+            t_s, sample.x, setpoint.u_des, setpoint.yaw_rate_radps, self.traffic.snapshot(t_s)
+        )
+        self.counters["setpoints_answered"] += 1
+        self.last_answer = Answer(setpoint, result)
+        return [self._command(setpoint, sample.x, result), *self._reports(setpoint, result)]
+
+    def _command(
+        self, setpoint: DesiredSetpoint, x: np.ndarray, result: FilterResult
+    ) -> mavlink2.MAVLink_message:
+        return self.encoder.set_attitude_target_encode(
+            setpoint.time_boot_ms,
+            self.system_id,
+            self.autopilot_component_id,
+            _TYPE_MASK,
+            [1.0, 0.0, 0.0, 0.0],
+            float(result.u[1]),
+            float(result.u[2]),
+            dubins.coordinated_yaw_rate(x),
+            self.thrust_map.thrust_from_accel(float(result.u[0])),
+        )
+
+    def _reports(
+        self, setpoint: DesiredSetpoint, result: FilterResult
+    ) -> list[mavlink2.MAVLink_message]:
+        out = []
+        if result.infeasible and setpoint.time_boot_ms != self._last_infeasible_ms:
+            self._last_infeasible_ms = setpoint.time_boot_ms
+            self.infeasible_steps += 1
+            out.append(
+                self.encoder.named_value_int_encode(
+                    setpoint.time_boot_ms, INFEASIBLE_VALUE_NAME, self.infeasible_steps
+                )
+            )
+        if result.intervened:
+            self.counters["interventions"] += 1
+            if not self._intervening:
+                names = ", ".join(r.name for r in result.active_rows[:3]) or result.status
+                out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
+        self._intervening = result.intervened
+        return out
+
+    def hold(self, reason: str, text: str) -> list[mavlink2.MAVLink_message]:
+        """Count a setpoint not answered; report the first of each episode."""
+        self.counters[f"held_{reason}"] += 1
+        if self.holding == reason:
+            return []
+        self.holding = reason
+        log.warning("%s: not answering setpoints", text)
+        return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA holding: {text}")]
+
+    def status(self, severity: int, text: str) -> mavlink2.MAVLink_message:
+        """A STATUSTEXT (cut to MAVLink's 50 bytes)."""
+        return self.encoder.statustext_encode(severity, text.encode("ascii", "replace")[:50])
+
+    def count(self, reason: str, text: str) -> None:
+        """Count every event; log at most one line per reason every few seconds."""
+        self.counters[reason] += 1
+        now = time.monotonic()
+        if now - self._reported.get(reason, -math.inf) >= _REPORT_PERIOD_S:
+            self._reported[reason] = now
+            log.warning("%s (%d so far)", text, self.counters[reason])
