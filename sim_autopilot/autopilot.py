@@ -50,6 +50,7 @@ RETRY_WAIT_S = 0.02
 RTA_SILENCE_S = 2.0
 _PREFLIGHT_REPEAT_S = 0.2
 _HEARTBEAT_PERIOD_S = 1.0
+_ORIGIN_PERIOD_S = 1.0
 _INFEASIBLE_NAME = "RTA_INFEAS"
 
 
@@ -123,6 +124,7 @@ class MockAutopilot:
         self._last_rta_heard = -math.inf
         self._on_time = True
         self._last_heartbeat = -math.inf
+        self._last_origin_s = -math.inf
         self._step = 0
         self._applied = np.zeros(3)
 
@@ -216,10 +218,17 @@ class MockAutopilot:
         if heartbeat_due:
             self._last_heartbeat = time.monotonic()
             self._send(telemetry.heartbeat(mav, self.gate.offboard))
-            for msg in telemetry.origin_messages(mav, self.origin, self.flight.time_boot_ms * 1000):
-                self._send(msg)
+        if heartbeat_due or self.flight.t_s - self._last_origin_s >= _ORIGIN_PERIOD_S:
+            self._send_origin()
         for msg in telemetry.step_messages(
             mav, self.flight, nominal, self._applied, self._step, self.origin, self.thrust_map
+        ):
+            self._send(msg)
+
+    def _send_origin(self) -> None:
+        self._last_origin_s = self.flight.t_s
+        for msg in telemetry.origin_messages(
+            self.link.mav, self.origin, self.flight.time_boot_ms * 1000
         ):
             self._send(msg)
 
@@ -240,11 +249,38 @@ class MockAutopilot:
             self._last_rta_heard = time.monotonic()
         if kind == "SET_ATTITUDE_TARGET":
             return self.gate.offer(msg, self.flight.t_s) and msg.time_boot_ms == answer_ms
-        if kind == "NAMED_VALUE_INT" and self.gate.is_rta(msg):
+        if kind == "COMMAND_LONG":
+            self._command(msg)
+        elif kind == "NAMED_VALUE_INT" and self.gate.is_rta(msg):
             name = msg.name.decode("ascii", "replace") if isinstance(msg.name, bytes) else msg.name
             if name.rstrip("\x00") == _INFEASIBLE_NAME:
                 self.rta_infeasible_steps = max(self.rta_infeasible_steps, int(msg.value))
         return False
+
+    def _command(self, msg: mavlink2.MAVLink_message) -> None:
+        """Answer MAV_CMD_REQUEST_MESSAGE for the NED origin; refuse other commands."""
+        if msg.target_system not in (
+            0,
+            self.mission.mavlink.system_id,
+        ) or msg.target_component not in (
+            0,
+            self.mission.mavlink.autopilot_component_id,
+        ):
+            return
+        requested = round(msg.param1) if math.isfinite(msg.param1) else -1
+        origin_ids = (
+            mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+            mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+        )
+        accepted = msg.command == mavlink2.MAV_CMD_REQUEST_MESSAGE and requested in origin_ids
+        result = mavlink2.MAV_RESULT_ACCEPTED if accepted else mavlink2.MAV_RESULT_UNSUPPORTED
+        self._send(
+            self.link.mav.command_ack_encode(
+                msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            )
+        )
+        if accepted:
+            self._send_origin()
 
     def _send(self, msg: mavlink2.MAVLink_message) -> None:
         self.link.send(msg)

@@ -169,7 +169,7 @@ class RTACore:
         if abs(sample.age_s) > self.stale_after_s:
             return self.hold("stale_state", f"own state {sample.age_s:.2f} s old")
         if self.holding is not None:
-            log.info("own state fresh again: filtering")
+            log.info("filtering again (was holding: %s)", self.holding)
             self.holding = None
         result = self.filter.step(
             t_s, sample.x, setpoint.u_des, setpoint.yaw_rate_radps, self.traffic.snapshot(t_s)
@@ -212,6 +212,28 @@ class RTACore:
                 out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
         self._intervening = result.intervened
         return out
+
+    def origin_requests(self) -> list[mavlink2.MAVLink_message]:
+        """MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN and HOME_POSITION (sent while unknown)."""
+        return [
+            self.encoder.command_long_encode(
+                self.system_id,
+                self.autopilot_component_id,
+                mavlink2.MAV_CMD_REQUEST_MESSAGE,
+                0,
+                message_id,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+            for message_id in (
+                mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+            )
+        ]
 
     def hold(self, reason: str, text: str) -> list[mavlink2.MAVLink_message]:
         """Count a setpoint not answered; report the first of each episode."""

@@ -146,6 +146,9 @@ class RTADaemon:
                     mavlink2.MAV_STATE_ACTIVE,
                 )
             )
+            if self.core.origin is None:
+                for request in self.core.origin_requests():
+                    self._send(request)
             silent = now - self._last_autopilot_wall
             if math.isfinite(self._last_autopilot_wall) and silent > self.core.stale_after_s:
                 for reply in self.core.hold(

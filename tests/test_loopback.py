@@ -1,0 +1,92 @@
+"""The whole loop over real UDP on 127.0.0.1: sim-autopilot and rta daemon as two processes.
+
+For each seed scenario and avoiding filter, a lockstep loopback flight must end
+without collision, the daemon must have answered every lockstep step, and the
+autopilot's ground truth must agree with ``rta sim`` on the same file (min
+separation within 1 m, path deviation within 5 %). The README's main command runs
+once end to end, and a real-time flight checks the non-lockstep path.
+"""
+
+import json
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+from fixedwing.mission import load_mission
+from rta.cli import main
+from rta.loopback import run_loopback
+from rta.sim.closed_loop import simulate
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+SEED = sorted(CONFIGS.glob("seed-*-170.yaml"))
+FILTERS = ["c3bf", "c3bf-backstep", "molnar"]
+
+pytestmark = [pytest.mark.loopback, pytest.mark.slow]
+
+
+@cache
+def simulated(path: Path, filter_name: str) -> dict:
+    return simulate(load_mission(path).with_filter(filter_name)).result
+
+
+@pytest.mark.parametrize("filter_name", FILTERS)
+@pytest.mark.parametrize("path", SEED, ids=lambda p: p.stem)
+def test_lockstep_loopback_agrees_with_rta_sim(path, filter_name, tmp_path):
+    mission = load_mission(path).with_filter(filter_name)
+    result = run_loopback(mission, tmp_path).result
+    assert result["collision"] is False
+    assert result["lockstep"] is True
+    assert result["rta_missed_steps"] == 0
+    assert result["failsafe_events"] == 0
+    assert result["setpoints_accepted"] >= result["setpoints"]
+    assert not result["setpoints_rejected"]
+    expected = simulated(path, filter_name)
+    assert result["min_separation_m"] == pytest.approx(expected["min_separation_m"], abs=1.0)
+    for key in ("max_path_deviation_m", "rms_path_deviation_m"):
+        assert result[key] == pytest.approx(expected[key], rel=0.05, abs=0.5)
+    assert result["infeasible_steps"] == expected["infeasible_steps"]
+
+
+def test_the_readme_main_command(tmp_path, capsys):
+    """``rta loopback --config ... --result ... --plot ...`` as a newcomer runs it."""
+    result_path = tmp_path / "result.json"
+    plot_path = tmp_path / "loopback.png"
+    config = CONFIGS / "seed-oncoming-170.yaml"
+    args = ["--config", str(config), "--result", str(result_path), "--plot", str(plot_path)]
+    code = main(["loopback", *args])
+    assert code == 0
+    result = json.loads(result_path.read_text())
+    for key in (
+        "scenario", "filter", "duration_s", "collision", "min_separation_m", "min_clearance_m",
+        "per_object", "max_path_deviation_m", "rms_path_deviation_m", "control_effort",
+        "intervention_s", "infeasible_steps", "rta_missed_steps", "failsafe_events",
+    ):  # fmt: skip
+        assert key in result, key
+    assert result["scenario"] == "seed-oncoming-170" and result["collision"] is False
+    assert result["duration_s"] == pytest.approx(50.0)
+    assert plot_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["collision"] is False
+
+
+def test_real_time_loopback(tmp_path):
+    """Without lockstep the autopilot flies on its clock (here 2x: 100 setpoints a second of
+    wall time) and still avoids; the daemon learns the NED origin at once even though the
+    autopilot's first origin message went out before the daemon was heard."""
+    mission = load_mission(CONFIGS / "uav-oncoming-25.yaml").with_filter("c3bf-backstep")
+    mission = mission.model_copy(
+        update={"sim": mission.sim.model_copy(update={"duration_s": 20.0})}
+    )
+    run = run_loopback(mission, tmp_path, lockstep=False, speed=2.0)
+    result = run.result
+    assert result["lockstep"] is False
+    assert result["collision"] is False
+    assert result["failsafe_events"] == 0
+    # a few answers may miss their 10 ms window on a loaded machine, never many
+    assert result["rta_missed_steps"] <= 0.05 * result["setpoints"]
+    logs = sorted(run.log_dir.glob("interventions-*.jsonl"))
+    assert logs and logs[0].read_text().strip()
+    for line in logs[0].read_text().splitlines():
+        record = json.loads(line)
+        assert {"t_s", "active", "u_des", "u", "solve_time_us", "infeasible"} <= set(record)
