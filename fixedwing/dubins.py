@@ -118,13 +118,40 @@ def state_derivative(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     return drift(x) + input_matrix(x) @ u
 
 
+def _derivative(state: list[float], A_T: float, P: float, Q: float) -> list[float]:
+    """:func:`state_derivative` on plain floats (the integrator's inner loop)."""
+    _, _, _, phi, theta, psi, V = state
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    ct_div = ct if abs(ct) >= MIN_COS_PITCH else math.copysign(MIN_COS_PITCH, ct)
+    k = GRAVITY_MPS2 / max(V, MIN_SPEED_MPS)
+    return [
+        V * ct * math.cos(psi),
+        V * ct * math.sin(psi),
+        -V * st,
+        k * sf * cf * st + P + sf * st / ct_div * Q,
+        -k * sf * sf * ct + cf * Q,
+        k * sf * cf + sf / ct_div * Q,
+        A_T,
+    ]
+
+
 def rk4_step(x: np.ndarray, u: np.ndarray, dt_s: float) -> np.ndarray:
     """Advance the state by ``dt_s`` seconds with classical RK4, input held constant."""
-    k1 = state_derivative(x, u)
-    k2 = state_derivative(x + 0.5 * dt_s * k1, u)
-    k3 = state_derivative(x + 0.5 * dt_s * k2, u)
-    k4 = state_derivative(x + dt_s * k3, u)
-    return x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    A_T, P, Q = float(u[0]), float(u[1]), float(u[2])
+    x0 = [float(v) for v in x]
+    h = 0.5 * dt_s
+    k1 = _derivative(x0, A_T, P, Q)
+    k2 = _derivative([a + h * b for a, b in zip(x0, k1, strict=True)], A_T, P, Q)
+    k3 = _derivative([a + h * b for a, b in zip(x0, k2, strict=True)], A_T, P, Q)
+    k4 = _derivative([a + dt_s * b for a, b in zip(x0, k3, strict=True)], A_T, P, Q)
+    w = dt_s / 6.0
+    return np.array(
+        [
+            a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(x0, k1, k2, k3, k4, strict=True)
+        ]
+    )
 
 
 def velocity_ned(x: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ segment's direction. The same polyline (its last segment extended as a ray) is t
 path that the result file's path deviation is measured against.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,6 +31,7 @@ class WaypointPath:
     _directions: np.ndarray = field(init=False, repr=False)
     _lengths_m: np.ndarray = field(init=False, repr=False)
     _starts_m: np.ndarray = field(init=False, repr=False)
+    _segments: tuple = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         points = np.array(self.waypoints_ned_m, dtype=float)
@@ -46,6 +48,13 @@ class WaypointPath:
         object.__setattr__(self, "_directions", deltas / lengths[:, None])
         object.__setattr__(self, "_lengths_m", lengths)
         object.__setattr__(self, "_starts_m", np.concatenate(([0.0], np.cumsum(lengths)[:-1])))
+        segments = tuple(
+            (*(float(c) for c in start), *(float(c) for c in direction), float(length))
+            for start, direction, length in zip(
+                points[:-1], deltas / lengths[:, None], lengths, strict=True
+            )
+        )
+        object.__setattr__(self, "_segments", segments)
 
     def reference(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference position (m), velocity (m/s) and acceleration (m/s^2) at time ``t_s``.
@@ -61,10 +70,13 @@ class WaypointPath:
 
     def distance_m(self, position_ned_m: np.ndarray) -> float:
         """Shortest distance (m) from a NED point to the path, last segment extended."""
-        rel = np.asarray(position_ned_m, dtype=float) - self.waypoints_ned_m[:-1]
-        along = np.einsum("ij,ij->i", rel, self._directions)
-        upper = self._lengths_m.copy()
-        upper[-1] = np.inf
-        along = np.clip(along, 0.0, upper)
-        offsets = rel - along[:, None] * self._directions
-        return float(np.min(np.linalg.norm(offsets, axis=1)))
+        n, e, d = (float(c) for c in position_ned_m)
+        best = math.inf
+        last = len(self._segments) - 1
+        for i, (sn, se, sd, un, ue, ud, length) in enumerate(self._segments):
+            rn, re, rd = n - sn, e - se, d - sd
+            along = max(rn * un + re * ue + rd * ud, 0.0)
+            if i < last:
+                along = min(along, length)
+            best = min(best, math.dist((rn, re, rd), (along * un, along * ue, along * ud)))
+        return best

@@ -83,29 +83,44 @@ class VelocityTracker:
         self.bank_max_rad = _ENVELOPE_USE * math.radians(limits.bank_deg)
 
     def command(self, t_s: float, x: np.ndarray) -> NominalCommand:
-        """The nominal setpoint at time ``t_s`` and state ``x`` (shape (7,))."""
+        """The nominal setpoint at time ``t_s`` and state ``x`` (shape (7,)).
+
+        The arithmetic is on plain floats (3-vectors as tuples): this runs at every
+        setpoint of every simulated flight, where small NumPy arrays cost more in
+        call overhead than the arithmetic itself.
+        """
         r_g, v_g, a_g = self.path.reference(t_s)
-        v = dubins.velocity_ned(x)
-        e_r = r_g - x[0:3]
-        v_c = self._within_envelope(v_g + self.K_r * e_r)
-        a_c = a_g + self.K_r * (v_g - v)
-        e_v = v_c - v
-        a_d = a_c + 0.5 * self.K_v * e_v
-        axes = dubins.body_axes_ned(x[3], x[4], x[5])
-        V = max(float(x[6]), dubins.MIN_SPEED_MPS)
-        A_T = float(axes[:, 0] @ a_d)
-        Q = -float(axes[:, 2] @ a_d) / V
-        r_max = dubins.GRAVITY_MPS2 * math.sin(self.bank_max_rad) * abs(math.cos(x[4])) / V
-        R_d = float(np.clip(axes[:, 1] @ a_d / V, -r_max, r_max))
+        K_r, K_v = self.K_r, self.K_v
+        n, e, d, phi, theta, psi, V = (float(c) for c in x)
+        ct = math.cos(theta)
+        v = (V * ct * math.cos(psi), V * ct * math.sin(psi), -V * math.sin(theta))
+        v_c = self._within_envelope(
+            tuple(
+                float(vg) + K_r * (float(rg) - c)
+                for vg, rg, c in zip(v_g, r_g, (n, e, d), strict=True)
+            )
+        )
+        e_v = tuple(vc - vi for vc, vi in zip(v_c, v, strict=True))
+        a_d = tuple(
+            float(ag) + K_r * (float(vg) - vi) + 0.5 * K_v * ev
+            for ag, vg, vi, ev in zip(a_g, v_g, v, e_v, strict=True)
+        )
+        axes = dubins.body_axes_ned(phi, theta, psi).T.tolist()
+        forward, right, down = axes
+        V_div = max(V, dubins.MIN_SPEED_MPS)
+        A_T = _dot(forward, a_d)
+        Q = -_dot(down, a_d) / V_div
+        r_max = dubins.GRAVITY_MPS2 * math.sin(self.bank_max_rad) * abs(ct) / V_div
+        R_d = min(max(_dot(right, a_d) / V_div, -r_max), r_max)
         R = dubins.coordinated_yaw_rate(x)
         f_R, dR_du = dubins.yaw_rate_dynamics(x)
-        numerator = self.k_R * (R_d - R) + self.mu * V * float(e_v @ axes[:, 1]) - f_R
-        P = (numerator - dR_du[0] * A_T) / max(dR_du[1], 1e-6)
+        numerator = self.k_R * (R_d - R) + self.mu * V_div * _dot(e_v, right) - f_R
+        P = (numerator - float(dR_du[0]) * A_T) / max(float(dR_du[1]), 1e-6)
         return NominalCommand(np.array([A_T, P, Q]), R_d)
 
-    def _within_envelope(self, v_c: np.ndarray) -> np.ndarray:
+    def _within_envelope(self, v_c: tuple[float, float, float]) -> tuple[float, float, float]:
         """Limit the commanded velocity's magnitude and climb angle."""
-        speed = float(np.linalg.norm(v_c))
+        speed = math.sqrt(_dot(v_c, v_c))
         if speed < 1e-9:
             return v_c
         horizontal = math.hypot(v_c[0], v_c[1])
@@ -113,9 +128,12 @@ class VelocityTracker:
         climb = max(-self.max_climb_angle_rad, min(self.max_climb_angle_rad, climb))
         speed = min(max(speed, self.speed_range_mps[0]), self.speed_range_mps[1])
         if horizontal > 1e-9:
-            heading = v_c[:2] / horizontal
+            hn, he = v_c[0] / horizontal, v_c[1] / horizontal
         else:
-            heading = np.array([1.0, 0.0])
-        return speed * np.array(
-            [math.cos(climb) * heading[0], math.cos(climb) * heading[1], -math.sin(climb)]
-        )
+            hn, he = 1.0, 0.0
+        level = speed * math.cos(climb)
+        return (level * hn, level * he, -speed * math.sin(climb))
+
+
+def _dot(a: tuple[float, ...] | list[float], b: tuple[float, ...] | list[float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]

@@ -42,7 +42,9 @@ class Plant:
 
     def limit(self, u: np.ndarray) -> np.ndarray:
         """Clip ``[A_T, P, Q]`` to the actuator limits; non-finite entries become 0."""
-        u = np.nan_to_num(np.asarray(u, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+        u = np.asarray(u, dtype=float)
+        if not np.isfinite(u).all():
+            u = np.nan_to_num(u, nan=0.0, posinf=0.0, neginf=0.0)
         return np.clip(u, self.u_min, self.u_max)
 
     def step(self, u: np.ndarray, dt_s: float) -> None:

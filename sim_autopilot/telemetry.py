@@ -89,6 +89,7 @@ def state_messages(
     rates_body_radps: np.ndarray,
     thrust: float,
     origin: GeodeticOrigin,
+    global_position: bool = True,
 ) -> list[mavlink2.MAVLink_message]:
     """ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and VFR_HUD for one instant.
 
@@ -100,24 +101,34 @@ def state_messages(
         Body rates ``[P, Q, R]`` being flown.
     thrust : float
         Throttle in [0, 1] being flown.
+    global_position : bool
+        Include GLOBAL_POSITION_INT (its geodetic conversion is the costly part;
+        ``rta sim`` leaves it out because the RTA does not use it).
     """
     v = dubins.velocity_ned(x)
-    lat, lon, alt = origin.to_geodetic(x[0:3])
     heading = heading_cdeg(v[0], v[1])
-    return [
+    out = [
         mav.attitude_encode(time_boot_ms, x[3], x[4], x[5], *rates_body_radps),
         mav.local_position_ned_encode(time_boot_ms, x[0], x[1], x[2], v[0], v[1], v[2]),
-        mav.global_position_int_encode(
-            time_boot_ms,
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000.0),
-            round(-x[2] * 1000.0),
-            _clip_int16(v[0] * 100.0),
-            _clip_int16(v[1] * 100.0),
-            _clip_int16(v[2] * 100.0),
-            heading,
-        ),
+    ]
+    if global_position:
+        lat, lon, alt = origin.to_geodetic(x[0:3])
+        out.append(
+            mav.global_position_int_encode(
+                time_boot_ms,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round(alt * 1000.0),
+                round(-x[2] * 1000.0),
+                _clip_int16(v[0] * 100.0),
+                _clip_int16(v[1] * 100.0),
+                _clip_int16(v[2] * 100.0),
+                heading,
+            )
+        )
+    else:
+        alt = origin.alt_m - float(x[2])
+    out.append(
         mav.vfr_hud_encode(
             x[6],
             math.hypot(v[0], v[1]),
@@ -125,8 +136,9 @@ def state_messages(
             round(100.0 * min(max(thrust, 0.0), 1.0)),
             alt,
             -v[2],
-        ),
-    ]
+        )
+    )
+    return out
 
 
 def origin_messages(
@@ -208,19 +220,20 @@ def step_messages(
     step: int,
     origin: GeodeticOrigin,
     thrust_map: ThrustMap,
+    global_position: bool = True,
 ) -> list[mavlink2.MAVLink_message]:
     """Everything the autopilot sends at one control step, in order.
 
     State telemetry first (so a receiver knows the step's time), then the ADS-B
     reports due at this step (traffic at the same instant), then ATTITUDE_TARGET,
     the setpoint the RTA answers. ``applied`` is the input being flown, for the
-    reported rates and throttle.
+    reported rates and throttle; ``global_position`` as in :func:`state_messages`.
     """
     t_ms = flight.time_boot_ms
     x = flight.x
     rates = np.array([applied[1], applied[2], dubins.coordinated_yaw_rate(x)])
     thrust = thrust_map.thrust_from_accel(applied[0])
-    out = state_messages(mav, t_ms, x, rates, thrust, origin)
+    out = state_messages(mav, t_ms, x, rates, thrust, origin, global_position)
     if step % flight.mission.sim.adsb_period_steps == 0:
         _, positions, velocities = flight.world.traffic_state(flight.t_s)
         for aircraft, position, velocity in zip(

@@ -75,6 +75,10 @@ class AircraftKinematics:
         ``f_R`` of ``R' = f_R + dR_du . u`` (rad/s^2).
     yaw_rate_input : numpy.ndarray, shape (3,)
         ``dR_du`` of the same.
+    drift : numpy.ndarray, shape (7,)
+        ``f(x)`` of the model.
+    input_matrix : numpy.ndarray, shape (7, 3)
+        ``g(x)`` of the model.
     """
 
     x: np.ndarray
@@ -87,27 +91,38 @@ class AircraftKinematics:
     accel_map: np.ndarray
     yaw_rate_drift: float
     yaw_rate_input: np.ndarray
+    drift: np.ndarray
+    input_matrix: np.ndarray
 
     @classmethod
     def from_state(cls, x: np.ndarray) -> "AircraftKinematics":
         """Evaluate the model at state ``x`` (shape (7,))."""
-        x = np.asarray(x, dtype=float)
+        x = np.array(x, dtype=float)
         axes = dubins.body_axes_ned(x[3], x[4], x[5])
-        V = x[6]
+        V = float(x[6])
         R = dubins.coordinated_yaw_rate(x)
-        accel_input = np.column_stack((axes[:, 0], np.zeros(3), -V * axes[:, 2]))
+        forward, right, down = axes[:, 0], axes[:, 1], axes[:, 2]
+        accel_input = np.zeros((3, 3))
+        accel_input[:, 0] = forward
+        accel_input[:, 2] = -V * down
+        accel_map = np.empty((3, 3))
+        accel_map[:, 0] = forward
+        accel_map[:, 1] = -V * down
+        accel_map[:, 2] = V * right
         f_R, dR_du = dubins.yaw_rate_dynamics(x)
         return cls(
             x=x,
-            position_ned_m=x[0:3].copy(),
-            velocity_ned_mps=V * axes[:, 0],
+            position_ned_m=x[0:3],
+            velocity_ned_mps=V * forward,
             axes_ned=axes,
             yaw_rate_radps=R,
-            accel_drift_mps2=(V * R) * axes[:, 1],
+            accel_drift_mps2=(V * R) * right,
             accel_input=accel_input,
-            accel_map=np.column_stack((axes[:, 0], -V * axes[:, 2], V * axes[:, 1])),
+            accel_map=accel_map,
             yaw_rate_drift=f_R,
             yaw_rate_input=dR_du,
+            drift=dubins.drift(x),
+            input_matrix=dubins.input_matrix(x),
         )
 
     @property

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fixedwing import dubins
 from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow
 
 __all__ = [
@@ -93,8 +92,8 @@ class AngleLimit(Barrier):
         return BarrierRow(
             self.name,
             self.limit_rad - self.sign * x[self.index],
-            -self.sign * dubins.drift(x)[self.index],
-            -self.sign * dubins.input_matrix(x)[self.index],
+            -self.sign * aircraft.drift[self.index],
+            -self.sign * aircraft.input_matrix[self.index],
             priority=ENVELOPE_PRIORITY,
         )
 
@@ -114,8 +113,8 @@ class AltitudeLimit(Barrier):
         theta, V, T = x[4], x[6], self.lookahead_s
         st, ct = math.sin(theta), math.cos(theta)
         climb_rate = V * st
-        theta_drift = dubins.drift(x)[4]
-        theta_input = dubins.input_matrix(x)[4]
+        theta_drift = aircraft.drift[4]
+        theta_input = aircraft.input_matrix[4]
         Lf = climb_rate + T * V * ct * theta_drift
         Lg = T * (st * np.array([1.0, 0.0, 0.0]) + V * ct * theta_input)
         return BarrierRow(

@@ -8,6 +8,7 @@ are counted as dropped. The traffic test is vectorised over the whole table, so
 the filter's cost grows with nearby traffic, not with all traffic.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,8 +94,8 @@ def select_nearby(
             )
     for obj in static:
         motion = object_motion(aircraft, obj)
-        gap = float(np.linalg.norm(motion.p)) - obj.radius_m
-        reach = gap / max(float(np.linalg.norm(motion.v)), _MIN_CLOSING_MPS)
+        gap = math.sqrt(float(motion.p @ motion.p)) - obj.radius_m
+        reach = gap / max(math.sqrt(float(motion.v @ motion.v)), _MIN_CLOSING_MPS)
         if gap <= 0.0 or reach <= horizon_s:
             candidates.append((reach, obj))
     candidates.sort(key=lambda item: item[0])

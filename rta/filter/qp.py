@@ -24,9 +24,66 @@ import numpy as np
 
 from rta.barriers.base import BarrierRow
 
-__all__ = ["QPProblem", "build_qp", "row_residuals", "closed_form"]
+__all__ = [
+    "RowBlock",
+    "QPProblem",
+    "build_qp",
+    "build_qp_from_block",
+    "row_residuals",
+    "closed_form",
+]
 
 _TINY_SCALE = 1e-12
+_HUGE = 1e150
+
+
+@dataclass(frozen=True)
+class RowBlock:
+    """The rows of one step as arrays: what the QP and the checks work on.
+
+    Attributes
+    ----------
+    h, Lf : numpy.ndarray, shape (m,)
+        Barrier values and drift terms.
+    Lg : numpy.ndarray, shape (m, 3)
+        Input coefficients.
+    priority : numpy.ndarray, shape (m,)
+        Slack-weight multipliers.
+    """
+
+    h: np.ndarray
+    Lf: np.ndarray
+    Lg: np.ndarray
+    priority: np.ndarray
+
+    @classmethod
+    def from_rows(cls, rows: Sequence[BarrierRow]) -> "RowBlock":
+        """Stack barrier rows."""
+        m = len(rows)
+        if m == 0:
+            return cls(np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0))
+        return cls(
+            np.fromiter((r.h for r in rows), dtype=float, count=m),
+            np.fromiter((r.Lf_h for r in rows), dtype=float, count=m),
+            np.array([r.Lg_h for r in rows], dtype=float).reshape(m, 3),
+            np.fromiter((r.priority for r in rows), dtype=float, count=m),
+        )
+
+    def __len__(self) -> int:
+        return len(self.h)
+
+    def finite(self) -> np.ndarray:
+        """Rows whose every number (and the norm of ``Lg``) is finite, shape (m,)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            ok = np.isfinite(self.h) & np.isfinite(self.Lf) & np.isfinite(self.priority)
+            ok &= np.isfinite(self.Lg).all(axis=1) & np.isfinite(
+                np.einsum("ij,ij->i", self.Lg, self.Lg)
+            )
+        return ok
+
+    def subset(self, mask: np.ndarray) -> "RowBlock":
+        """The rows where ``mask`` is true."""
+        return RowBlock(self.h[mask], self.Lf[mask], self.Lg[mask], self.priority[mask])
 
 
 @dataclass(frozen=True)
@@ -90,26 +147,40 @@ def build_qp(
     gamma : float
         Class-K gain, ``alpha(h) = gamma h`` (1/s).
     """
-    m = len(rows)
+    return build_qp_from_block(
+        RowBlock.from_rows(rows), u_des, u_min, u_max, weights, slack_weight, gamma
+    )
+
+
+def build_qp_from_block(
+    block: RowBlock,
+    u_des: np.ndarray,
+    u_min: np.ndarray,
+    u_max: np.ndarray,
+    weights: np.ndarray,
+    slack_weight: float,
+    gamma: float,
+) -> QPProblem:
+    """:func:`build_qp` on rows already stacked as a :class:`RowBlock`."""
+    m = len(block)
     n = 3 + m
     box = float(np.linalg.norm(u_max - u_min))
+    b = -(block.Lf + gamma * block.h)
+    scale = np.sqrt(np.einsum("ij,ij->i", block.Lg, block.Lg))
+    np.maximum(scale, np.abs(b) * (1.0 / box), out=scale)
+    np.maximum(scale, _TINY_SCALE, out=scale)
     H = np.zeros((n, n))
-    H[0:3, 0:3] = np.diag(2.0 * weights)
-    H[3:, 3:] = np.diag([2.0 * slack_weight * row.priority for row in rows])
+    H.flat[:: n + 1] = np.concatenate((2.0 * weights, 2.0 * slack_weight * block.priority))
+    G = np.zeros((m, n))
+    G[:, 0:3] = block.Lg / scale[:, None]
+    G[:, 3:].flat[:: m + 1] = 1.0
     c = np.zeros(n)
     c[0:3] = -2.0 * weights * u_des
-    G = np.zeros((m, n))
-    lower = np.zeros(m)
-    scale = np.ones(m)
-    for i, row in enumerate(rows):
-        b = -(row.Lf_h + gamma * row.h)
-        scale[i] = max(float(np.linalg.norm(row.Lg_h)), abs(b) / box, _TINY_SCALE)
-        G[i, 0:3] = row.Lg_h / scale[i]
-        G[i, 3 + i] = 1.0
-        lower[i] = b / scale[i]
-    z_min = np.concatenate((u_min, np.zeros(m)))
-    z_max = np.concatenate((u_max, np.full(m, np.inf)))
-    return QPProblem(H, c, G, lower, z_min, z_max, scale)
+    z_min = np.zeros(n)
+    z_min[0:3] = u_min
+    z_max = np.full(n, np.inf)
+    z_max[0:3] = u_max
+    return QPProblem(H, c, G, b / scale, z_min, z_max, scale)
 
 
 def row_residuals(rows: Sequence[BarrierRow], u: np.ndarray, gamma: float) -> np.ndarray:

@@ -44,19 +44,16 @@ class CheckedSolution:
 def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
     """Verify ``z`` for ``problem``; ``None`` when it must not be used."""
     m = problem.num_rows
-    if z.shape != (3 + m,) or not np.all(np.isfinite(z)):
+    if z.shape != (3 + m,) or not np.isfinite(z).all():
         return None
-    span = np.maximum(problem.z_max[:3] - problem.z_min[:3], 1.0)
+    lo, hi = problem.z_min[:3], problem.z_max[:3]
+    tol = BOUND_TOL * np.maximum(hi - lo, 1.0)
     u = z[:3]
-    if np.any(u < problem.z_min[:3] - BOUND_TOL * span) or np.any(
-        u > problem.z_max[:3] + BOUND_TOL * span
-    ):
+    if (u < lo - tol).any() or (u > hi + tol).any():
         return None
-    u = np.clip(u, problem.z_min[:3], problem.z_max[:3])
+    u = np.clip(u, lo, hi)
     slack = np.maximum(z[3:], 0.0)
-    if m:
-        residual = problem.G[:, :3] @ u + slack - problem.lower
-        if np.min(residual) < -ROW_TOL:
-            return None
-    infeasible = bool(m and np.max(slack) > SLACK_TOL)
+    if m and (problem.G[:, :3] @ u + slack - problem.lower).min() < -ROW_TOL:
+        return None
+    infeasible = bool(m and slack.max() > SLACK_TOL)
     return CheckedSolution(u=u, slack=slack * problem.scale, infeasible=infeasible)

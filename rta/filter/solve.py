@@ -8,11 +8,14 @@ Shared by the safety filter (inputs ``[A_T, P, Q]``) and the kinematic-level fil
    is reported ``"fallback"`` and infeasible (a barrier could not be evaluated);
 1. the desired input, clipped to the box, is kept exactly when it already
    satisfies every row (the seed's ``u_safe = 0`` branch, and no solve needed);
-2. otherwise the QP of :mod:`rta.filter.qp` is solved and the solution checked;
-3. if the solver fails or its solution does not pass the checks, the solver is
-   reset and the step falls back to alternating projections onto the rows and the
-   box. That command is finite and inside the box; the step is reported as
-   ``"fallback"`` and infeasible.
+2. otherwise the QP of :mod:`rta.filter.qp` is solved over the rows that can
+   bind: a row that holds for every input in the box (``L_f h + gamma h`` plus the
+   smallest ``L_g h u`` over the box is non-negative) cannot change the solution
+   and is left out, which keeps the QP as small as the situation;
+3. the solution is checked; if the solver fails or its solution does not pass
+   the checks, the solver is reset and the step falls back to alternating
+   projections onto the rows and the box. That command is finite and inside the
+   box; the step is reported as ``"fallback"`` and infeasible.
 """
 
 from collections.abc import Sequence
@@ -22,7 +25,7 @@ import numpy as np
 
 from rta.barriers.base import BarrierRow
 from rta.filter.piqp_backend import PiqpDense
-from rta.filter.qp import QPProblem, build_qp, row_residuals
+from rta.filter.qp import QPProblem, RowBlock, build_qp_from_block
 from rta.filter.solution import check_solution
 
 __all__ = ["StepSolution", "solve_cbf_qp"]
@@ -71,14 +74,18 @@ def solve_cbf_qp(
     gamma: float,
 ) -> StepSolution:
     """Filter ``u_des`` through ``rows`` (see the module docstring)."""
-    m = len(rows)
-    with np.errstate(over="ignore", invalid="ignore"):
-        usable = np.array([_finite_row(row) for row in rows], dtype=bool)
-    u_clipped = np.clip(np.nan_to_num(u_des, nan=0.0, posinf=0.0, neginf=0.0), u_min, u_max)
-    kept = [row for row, ok in zip(rows, usable, strict=True) if ok]
-    step = _solve_usable(solver, kept, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+    block = RowBlock.from_rows(rows)
+    m = len(block)
+    u_des = np.asarray(u_des, dtype=float)
+    if not np.isfinite(u_des).all():
+        u_des = np.nan_to_num(u_des, nan=0.0, posinf=0.0, neginf=0.0)
+    u_clipped = np.clip(u_des, u_min, u_max)
+    usable = block.finite()
     if usable.all():
-        return step
+        return _solve_finite(solver, block, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+    step = _solve_finite(
+        solver, block.subset(usable), u_clipped, u_min, u_max, weights, slack_weight, gamma
+    )
     slack = np.full(m, np.inf)
     slack[usable] = step.slack
     binding = np.ones(m, dtype=bool)
@@ -86,14 +93,9 @@ def solve_cbf_qp(
     return StepSolution(step.u, slack, True, "fallback", step.solve_time_s, binding)
 
 
-def _finite_row(row: BarrierRow) -> bool:
-    values = np.array([row.h, row.Lf_h, *row.Lg_h, row.priority], dtype=float)
-    return bool(np.all(np.isfinite(values)) and np.isfinite(np.linalg.norm(row.Lg_h)))
-
-
-def _solve_usable(
+def _solve_finite(
     solver: PiqpDense,
-    rows: Sequence[BarrierRow],
+    block: RowBlock,
     u_clipped: np.ndarray,
     u_min: np.ndarray,
     u_max: np.ndarray,
@@ -102,19 +104,27 @@ def _solve_usable(
     gamma: float,
 ) -> StepSolution:
     """Steps 1-3 of the module docstring, for rows that are all finite."""
-    m = len(rows)
-    if not rows or np.min(row_residuals(rows, u_clipped, gamma)) >= 0.0:
+    m = len(block)
+    margin = block.Lf + gamma * block.h
+    if m == 0 or np.min(margin + block.Lg @ u_clipped) >= 0.0:
         return StepSolution(u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool))
-    problem = build_qp(rows, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+    worst = margin + np.minimum(block.Lg * u_min, block.Lg * u_max).sum(axis=1)
+    can_bind = worst < 0.0
+    problem = build_qp_from_block(
+        block.subset(can_bind), u_clipped, u_min, u_max, weights, slack_weight, gamma
+    )
     solution = solver.solve(problem)
     checked = check_solution(problem, solution.z)
     if checked is not None:
-        u, slack, infeasible, status = checked.u, checked.slack, checked.infeasible, "solved"
+        u, slack_bound, infeasible, status = checked.u, checked.slack, checked.infeasible, "solved"
     else:
         solver.reset()
-        u, slack = _alternating_projections(problem, u_clipped)
+        u, slack_bound = _alternating_projections(problem, u_clipped)
         infeasible, status = True, "fallback"
-    binding = problem.G[:, :3] @ u - problem.lower <= _BINDING_TOL
+    slack = np.zeros(m)
+    slack[can_bind] = slack_bound
+    binding = np.zeros(m, dtype=bool)
+    binding[can_bind] = problem.G[:, :3] @ u - problem.lower <= _BINDING_TOL
     return StepSolution(u, slack, infeasible, status, solution.solve_time_s, binding)
 
 

@@ -8,7 +8,9 @@ step's messages (:func:`sim_autopilot.telemetry.step_messages`), the daemon's
 is rounded as the wire rounds it (:func:`rta.sim.wire.across_the_wire`), so the
 filter sees exactly what the daemon would see in a lockstep loopback run: float32
 telemetry, degE7/mm/cm ADS-B reports at ``sim.adsb_hz`` predicted with constant
-velocity, and the radius the RTA assumes for traffic.
+velocity, and the radius the RTA assumes for traffic. (GLOBAL_POSITION_INT, which
+the RTA does not read, is left out: its geodetic conversion would cost a fifth of
+the run.)
 """
 
 from dataclasses import dataclass
@@ -68,7 +70,9 @@ def simulate(mission: Mission, keep_steps: bool = False) -> SimulationRun:
     step = 0
     while not flight.done:
         nominal = flight.nominal()
-        messages = telemetry.step_messages(mav, flight, nominal, applied, step, origin, thrust_map)
+        messages = telemetry.step_messages(
+            mav, flight, nominal, applied, step, origin, thrust_map, global_position=False
+        )
         for msg in messages:
             _deliver(core, msg, gate, flight.t_s)
             if keep_steps and core.last_answer is not None:

@@ -7,10 +7,26 @@ message object, so ``rta sim`` hands the daemon's core the same numbers that
 ``rta loopback`` does, without paying for packing and parsing.
 """
 
-import numpy as np
+from array import array
+from functools import cache
+
 from pymavlink.dialects.v20 import common as mavlink2
 
 __all__ = ["across_the_wire"]
+
+
+@cache
+def _float_fields(message_type: type) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Names of the scalar and of the array ``float`` fields of a message type."""
+    # array_lengths follows the wire order (ordered_fieldnames), fieldtypes the declared one
+    lengths = dict(
+        zip(message_type.ordered_fieldnames, message_type.array_lengths, strict=True)
+    )
+    scalars, arrays = [], []
+    for name, kind in zip(message_type.fieldnames, message_type.fieldtypes, strict=True):
+        if kind == "float":
+            (arrays if lengths[name] else scalars).append(name)
+    return tuple(scalars), tuple(arrays)
 
 
 def across_the_wire(
@@ -20,11 +36,10 @@ def across_the_wire(
     msg._header = mavlink2.MAVLink_header(
         msg.get_msgId(), srcSystem=source_system, srcComponent=source_component
     )
-    for name, kind in zip(msg.fieldnames, msg.fieldtypes, strict=True):
-        if kind == "float":
-            value = getattr(msg, name)
-            if isinstance(value, list | tuple):
-                setattr(msg, name, [float(v) for v in np.asarray(value, dtype=np.float32)])
-            else:
-                setattr(msg, name, float(np.float32(value)))
+    scalars, arrays = _float_fields(type(msg))
+    rounded = array("f", [getattr(msg, name) for name in scalars])
+    for name, value in zip(scalars, rounded, strict=True):
+        setattr(msg, name, value)
+    for name in arrays:
+        setattr(msg, name, array("f", getattr(msg, name)).tolist())
     return msg

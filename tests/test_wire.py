@@ -1,0 +1,40 @@
+"""rta sim's in-memory wire rounds a message exactly as packing and parsing it would."""
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from rta.sim.wire import across_the_wire
+
+ENCODER = mavlink2.MAVLink(None, 1, 1)
+DECODER = mavlink2.MAVLink(None)
+
+MESSAGES = {
+    "ATTITUDE_TARGET": lambda: ENCODER.attitude_target_encode(
+        1234, 128, [0.9, 0.1 / 3, math.pi / 7, 1e-9], 0.1, -0.2 / 3, math.e, 0.123456789
+    ),
+    "ATTITUDE": lambda: ENCODER.attitude_encode(20, 0.3, -0.1 / 7, math.pi, 1 / 3, 2 / 3, 0.0),
+    "LOCAL_POSITION_NED": lambda: ENCODER.local_position_ned_encode(
+        20, 12345.678901, -9876.54321, -1000.000001, 169.99999, -0.3, 1e-7
+    ),
+    "VFR_HUD": lambda: ENCODER.vfr_hud_encode(170.000001, 169.9, 90, 50, 1900.123456, -0.5),
+    "ADSB_VEHICLE": lambda: ENCODER.adsb_vehicle_encode(
+        0xA1B2C3, 130213000, 775670000, 1, 1901000, 27000, 10000, -500, b"TRF001", 1, 0, 255, 1200
+    ),
+}
+
+
+@pytest.mark.parametrize("name", MESSAGES)
+def test_rounding_equals_pack_and_decode(name):
+    packed = MESSAGES[name]()
+    decoded = DECODER.decode(bytearray(packed.pack(ENCODER)))
+    rounded = across_the_wire(MESSAGES[name](), 1, 1)
+    for field in packed.fieldnames:
+        assert getattr(rounded, field) == getattr(decoded, field), field
+    assert (rounded.get_srcSystem(), rounded.get_srcComponent()) == (1, 1)
+
+
+def test_the_sender_is_stamped_in_the_header():
+    msg = across_the_wire(MESSAGES["ATTITUDE"](), 7, 191)
+    assert (msg.get_srcSystem(), msg.get_srcComponent()) == (7, 191)
