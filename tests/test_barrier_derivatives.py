@@ -16,7 +16,7 @@ from fixedwing import dubins
 from rta.barriers.backstep import Backstepped, YawRateReference
 from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.c3bf import SPEED_EPS_MPS, CollisionCone
-from rta.barriers.envelope import FlightEnvelope, envelope_barriers
+from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
 from rta.barriers.molnar import MolnarBarrier
 from rta.barriers.relative import ObjectState
 
@@ -294,25 +294,24 @@ ENVELOPE = FlightEnvelope(
 )
 
 
-@pytest.mark.parametrize("index", range(8))
+@pytest.mark.parametrize("index", range(8), ids=ENVELOPE_ROW_NAMES)
 def test_envelope_rows_match_finite_differences(index):
-    barrier = envelope_barriers(ENVELOPE)[index]
     rng = np.random.default_rng(SEED + 71 + index)
     for _ in range(100):
         x = random_aircraft(rng)
 
-        def row_at(xs, t, barrier=barrier):
-            return barrier.row(AircraftKinematics.from_state(xs))
+        def row_at(xs, t, index=index):
+            return envelope_rows(AircraftKinematics.from_state(xs), ENVELOPE)[index]
 
-        assert_row_matches(row_at, x, random_input(rng))
+        row = assert_row_matches(row_at, x, random_input(rng))
+        assert row.name == ENVELOPE_ROW_NAMES[index]
 
 
 def test_envelope_rows_are_zero_on_their_limits():
-    barriers = {b.name: b for b in envelope_barriers(ENVELOPE)}
     x = np.array([0, 0, -100.0, math.radians(60), math.radians(-30), 0.0, 90.0])
-    aircraft = AircraftKinematics.from_state(x)
-    assert barriers["speed-min"].row(aircraft).h == pytest.approx(0.0)
-    assert barriers["bank-max"].row(aircraft).h == pytest.approx(0.0)
-    assert barriers["pitch-min"].row(aircraft).h == pytest.approx(0.0)
-    floor = barriers["altitude-floor"].row(aircraft).h
+    rows = {r.name: r for r in envelope_rows(AircraftKinematics.from_state(x), ENVELOPE)}
+    assert rows["speed-min"].h == pytest.approx(0.0)
+    assert rows["bank-max"].h == pytest.approx(0.0)
+    assert rows["pitch-min"].h == pytest.approx(0.0)
+    floor = rows["altitude-floor"].h
     assert floor == pytest.approx(10.0 * 90.0 * math.sin(math.radians(-30)))

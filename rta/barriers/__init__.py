@@ -3,7 +3,7 @@
 from rta.barriers.backstep import Backstepped, YawRateReference
 from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow, ObstacleBarrier
 from rta.barriers.c3bf import CollisionCone
-from rta.barriers.envelope import FlightEnvelope, envelope_barriers
+from rta.barriers.envelope import FlightEnvelope, envelope_rows
 from rta.barriers.molnar import MolnarBarrier
 from rta.barriers.relative import ObjectState
 
@@ -18,5 +18,5 @@ __all__ = [
     "ObjectState",
     "ObstacleBarrier",
     "YawRateReference",
-    "envelope_barriers",
+    "envelope_rows",
 ]

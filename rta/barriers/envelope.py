@@ -20,16 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow
+from rta.barriers.base import AircraftKinematics, BarrierRow
 
-__all__ = [
-    "ENVELOPE_PRIORITY",
-    "FlightEnvelope",
-    "SpeedLimit",
-    "AngleLimit",
-    "AltitudeLimit",
-    "envelope_barriers",
-]
+__all__ = ["ENVELOPE_PRIORITY", "ENVELOPE_ROW_NAMES", "FlightEnvelope", "envelope_rows"]
 
 ENVELOPE_PRIORITY = 1.0e3
 
@@ -57,84 +50,63 @@ class FlightEnvelope:
     altitude_lookahead_s: float
 
 
-class SpeedLimit(Barrier):
-    """``h = sign (V - bound)``: sign +1 for the minimum, -1 for the maximum (m/s)."""
-
-    def __init__(self, bound_mps: float, sign: float) -> None:
-        self.bound_mps = bound_mps
-        self.sign = sign
-        self.name = "speed-min" if sign > 0 else "speed-max"
-
-    def row(self, aircraft: AircraftKinematics) -> BarrierRow:
-        """``h' = sign A_T``."""
-        return BarrierRow(
-            self.name,
-            self.sign * (aircraft.x[6] - self.bound_mps),
-            0.0,
-            np.array([self.sign, 0.0, 0.0]),
-            priority=ENVELOPE_PRIORITY,
-        )
+ENVELOPE_ROW_NAMES = (
+    "speed-min",
+    "speed-max",
+    "bank-max",
+    "bank-min",
+    "pitch-max",
+    "pitch-min",
+    "altitude-floor",
+    "altitude-ceiling",
+)
 
 
-class AngleLimit(Barrier):
-    """``h = limit - sign angle`` (rad) for roll (state index 3) or pitch (index 4)."""
+def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> list[BarrierRow]:
+    """The eight envelope rows, in the order of :data:`ENVELOPE_ROW_NAMES`.
 
-    def __init__(self, index: int, limit_rad: float, sign: float) -> None:
-        self.index = index
-        self.limit_rad = limit_rad
-        self.sign = sign
-        side = "max" if sign > 0 else "min"
-        self.name = f"{'bank' if index == 3 else 'pitch'}-{side}"
-
-    def row(self, aircraft: AircraftKinematics) -> BarrierRow:
-        """Euler-angle rate from the model's ``f`` and ``g`` rows."""
-        x = aircraft.x
-        return BarrierRow(
-            self.name,
-            self.limit_rad - self.sign * x[self.index],
-            -self.sign * aircraft.drift[self.index],
-            -self.sign * aircraft.input_matrix[self.index],
-            priority=ENVELOPE_PRIORITY,
-        )
-
-
-class AltitudeLimit(Barrier):
-    """``h = sign (a - bound) + sign T V sin(theta)`` (m); sign +1 floor, -1 ceiling."""
-
-    def __init__(self, bound_m: float, sign: float, lookahead_s: float) -> None:
-        self.bound_m = bound_m
-        self.sign = sign
-        self.lookahead_s = lookahead_s
-        self.name = "altitude-floor" if sign > 0 else "altitude-ceiling"
-
-    def row(self, aircraft: AircraftKinematics) -> BarrierRow:
-        """``a' = V sin(theta)``; ``(V sin(theta))' = A_T sin(theta) + V cos(theta) theta'``."""
-        x = aircraft.x
-        theta, V, T = x[4], x[6], self.lookahead_s
-        st, ct = math.sin(theta), math.cos(theta)
-        climb_rate = V * st
-        theta_drift = aircraft.drift[4]
-        theta_input = aircraft.input_matrix[4]
-        Lf = climb_rate + T * V * ct * theta_drift
-        Lg = T * (st * np.array([1.0, 0.0, 0.0]) + V * ct * theta_input)
-        return BarrierRow(
-            self.name,
-            self.sign * (aircraft.altitude_m - self.bound_m + T * climb_rate),
-            self.sign * Lf,
-            self.sign * Lg,
-            priority=ENVELOPE_PRIORITY,
-        )
-
-
-def envelope_barriers(envelope: FlightEnvelope) -> list[Barrier]:
-    """The eight envelope rows: speed, bank, pitch and altitude, each on both sides."""
+    With ``f`` and ``g`` the model's drift and input matrix, the Euler-angle rates
+    are ``phi' = f_3 + g_3 . u`` and ``theta' = f_4 + g_4 . u``; the climb rate is
+    ``a' = V sin(theta)`` and ``(V sin(theta))' = A_T sin(theta) + V cos(theta) theta'``.
+    All eight are computed in one pass: this runs at every setpoint.
+    """
+    x = aircraft.x
+    V, phi, theta = float(x[6]), float(x[3]), float(x[4])
+    f_phi, f_theta = float(aircraft.drift[3]), float(aircraft.drift[4])
+    g_phi = aircraft.input_matrix[3].tolist()
+    g_theta = aircraft.input_matrix[4].tolist()
+    T = envelope.altitude_lookahead_s
+    st, ct = math.sin(theta), math.cos(theta)
+    climb = V * st
+    floor_Lf = climb + T * V * ct * f_theta
+    floor_Lg = [T * (st + V * ct * g_theta[0]), T * V * ct * g_theta[1], T * V * ct * g_theta[2]]
+    altitude = aircraft.altitude_m
+    v_min, v_max = envelope.speed_mps
+    floor, ceiling = envelope.altitude_m
+    h = (
+        V - v_min,
+        v_max - V,
+        envelope.bank_rad - phi,
+        envelope.bank_rad + phi,
+        envelope.pitch_rad - theta,
+        envelope.pitch_rad + theta,
+        altitude - floor + T * climb,
+        ceiling - altitude - T * climb,
+    )
+    Lf = (0.0, 0.0, -f_phi, f_phi, -f_theta, f_theta, floor_Lf, -floor_Lf)
+    Lg = np.array(
+        [
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [-g for g in g_phi],
+            g_phi,
+            [-g for g in g_theta],
+            g_theta,
+            floor_Lg,
+            [-g for g in floor_Lg],
+        ]
+    )
     return [
-        SpeedLimit(envelope.speed_mps[0], +1.0),
-        SpeedLimit(envelope.speed_mps[1], -1.0),
-        AngleLimit(3, envelope.bank_rad, +1.0),
-        AngleLimit(3, envelope.bank_rad, -1.0),
-        AngleLimit(4, envelope.pitch_rad, +1.0),
-        AngleLimit(4, envelope.pitch_rad, -1.0),
-        AltitudeLimit(envelope.altitude_m[0], +1.0, envelope.altitude_lookahead_s),
-        AltitudeLimit(envelope.altitude_m[1], -1.0, envelope.altitude_lookahead_s),
+        BarrierRow(name, h[i], Lf[i], Lg[i], priority=ENVELOPE_PRIORITY)
+        for i, name in enumerate(ENVELOPE_ROW_NAMES)
     ]

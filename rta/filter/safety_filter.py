@@ -23,7 +23,7 @@ import numpy as np
 from fixedwing.mission import Mission
 from rta.barriers.backstep import Backstepped, YawRateReference
 from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow
-from rta.barriers.envelope import FlightEnvelope, envelope_barriers
+from rta.barriers.envelope import FlightEnvelope, envelope_rows
 from rta.barriers.relative import ObjectState
 from rta.filter.kinematic import SafeYawRate
 from rta.filter.nearby import TrafficSnapshot, select_nearby
@@ -193,7 +193,6 @@ class SafetyFilter:
     def __init__(self, settings: FilterSettings) -> None:
         self.settings = settings
         self._solver = PiqpDense()
-        self._envelope: list[Barrier] = envelope_barriers(settings.envelope)
         s = settings
         self._kinematic = SafeYawRate(
             accel_mps2=(float(s.u_min[0]), float(s.u_max[0])),
@@ -270,7 +269,7 @@ class SafetyFilter:
                 value = float(yaw_rate_des_radps)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
             barriers = [Backstepped(b, reference, s.policy.backstep_scale) for b in barriers]
-        rows = tuple(b.row(aircraft) for b in barriers + self._envelope)
+        rows = (*(b.row(aircraft) for b in barriers), *envelope_rows(aircraft, s.envelope))
         step = solve_cbf_qp(
             self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
         )
