@@ -100,28 +100,40 @@ Interval = Annotated[tuple[Number, Number], AfterValidator(_increasing)]
 class _Section(BaseModel):
     """Base of every section: unknown keys and non-finite numbers are errors."""
 
-    model_config = ConfigDict(
-        extra="forbid", frozen=True, allow_inf_nan=False
-    )
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Origin(_Section):
     """Geodetic origin of the local NED frame."""
 
-    lat_deg: Annotated[float, BeforeValidator(_number), Field(ge=-90, le=90)]
-    lon_deg: Annotated[float, BeforeValidator(_number), Field(ge=-180, le=180)]
-    alt_m: Number = Field(description="metres above mean sea level")
+    lat_deg: Annotated[float, BeforeValidator(_number), Field(ge=-90, le=90)] = Field(
+        description="latitude of the NED origin, degrees"
+    )
+    lon_deg: Annotated[float, BeforeValidator(_number), Field(ge=-180, le=180)] = Field(
+        description="longitude of the NED origin, degrees"
+    )
+    alt_m: Number = Field(description="altitude of the NED origin, metres above mean sea level")
 
 
 class Sim(_Section):
     """Mock-autopilot settings: physics step, duration, message rates, lockstep."""
 
-    dt_s: Annotated[Positive, Field(le=1.0)] = 0.01
-    duration_s: Positive = 50.0
-    telemetry_hz: Positive = 50.0
-    adsb_hz: Positive = 2.0
-    lockstep: bool = True
-    offboard_timeout_s: Positive = 1.0
+    dt_s: Annotated[Positive, Field(le=1.0)] = Field(0.01, description="physics (RK4) step")
+    duration_s: Positive = Field(50.0, description="length of the flight")
+    telemetry_hz: Positive = Field(
+        50.0,
+        description="rate of ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD and "
+        "ATTITUDE_TARGET; the setpoint rate (its period must be a whole number of dt_s)",
+    )
+    adsb_hz: Positive = Field(2.0, description="ADSB_VEHICLE rate per traffic aircraft")
+    lockstep: bool = Field(
+        True, description="advance a step only after the RTA answered it (or timed out)"
+    )
+    offboard_timeout_s: Positive = Field(
+        1.0,
+        description="no fresh RTA setpoint for this long (simulated time): fly own setpoints "
+        "and count a failsafe event",
+    )
     lockstep_timeout_s: Positive = Field(
         1.0, description="wall-clock wait for the RTA's answer to one lockstep step"
     )
@@ -145,24 +157,36 @@ class Sim(_Section):
 class InitialState(_Section):
     """Own aircraft at t = 0."""
 
-    position_ned_m: Vector3
-    roll_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = 0.0
-    pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = 0.0
-    yaw_deg: Number = 0.0
-    speed_mps: Positive
+    position_ned_m: Vector3 = Field(description="position in the NED frame")
+    roll_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = Field(
+        0.0, description="roll angle"
+    )
+    pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = Field(
+        0.0, description="pitch angle"
+    )
+    yaw_deg: Number = Field(0.0, description="yaw (heading) angle, 0 = north, 90 = east")
+    speed_mps: Positive = Field(description="true airspeed")
 
 
 class Limits(_Section):
     """Actuator limits (applied by the autopilot) and the flight envelope (kept by the RTA)."""
 
-    accel_mps2: Interval = (-10.0, 10.0)
-    roll_rate_dps: Interval = (-90.0, 90.0)
-    pitch_rate_dps: Interval = (-30.0, 30.0)
-    speed_mps: Interval = (90.0, 250.0)
-    bank_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = 60.0
-    pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = 30.0
+    accel_mps2: Interval = Field(
+        (-10.0, 10.0), description="[min, max] longitudinal acceleration A_T"
+    )
+    roll_rate_dps: Interval = Field((-90.0, 90.0), description="[min, max] body roll rate P")
+    pitch_rate_dps: Interval = Field((-30.0, 30.0), description="[min, max] body pitch rate Q")
+    speed_mps: Interval = Field(
+        (90.0, 250.0), description="[min, max] airspeed kept by the RTA (stall and limit speed)"
+    )
+    bank_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = Field(
+        60.0, description="largest bank angle kept by the RTA"
+    )
+    pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = Field(
+        30.0, description="largest pitch angle kept by the RTA"
+    )
     altitude_m: Interval = Field(
-        (100.0, 6000.0), description="floor and ceiling, metres above the origin"
+        (100.0, 6000.0), description="[floor, ceiling] kept by the RTA, metres above the origin"
     )
 
     @property
@@ -187,52 +211,64 @@ class Limits(_Section):
 class Thrust(_Section):
     """Thrust map of DESIGN.md section 6."""
 
-    trim: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=1)] = 0.5
-    accel_at_zero_mps2: Annotated[float, BeforeValidator(_number), Field(lt=0)] = -10.0
-    accel_at_full_mps2: Annotated[float, BeforeValidator(_number), Field(gt=0)] = 10.0
+    trim: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=1)] = Field(
+        0.5, description="thrust in (0, 1) that gives A_T = 0"
+    )
+    accel_at_zero_mps2: Annotated[float, BeforeValidator(_number), Field(lt=0)] = Field(
+        -10.0, description="A_T at thrust 0"
+    )
+    accel_at_full_mps2: Annotated[float, BeforeValidator(_number), Field(gt=0)] = Field(
+        10.0, description="A_T at thrust 1"
+    )
 
 
 class Vehicle(_Section):
     """The own aircraft."""
 
-    initial: InitialState
-    radius_m: NonNegative = 10.0
-    limits: Limits = Limits()
-    thrust: Thrust = Thrust()
+    initial: InitialState = Field(description="state at t = 0")
+    radius_m: NonNegative = Field(10.0, description="radius of the sphere around the aircraft")
+    limits: Limits = Field(Limits(), description="actuator limits and flight envelope")
+    thrust: Thrust = Field(Thrust(), description="thrust map")
 
 
 class MissionPlan(_Section):
     """The desired path: waypoints flown at a constant speed."""
 
-    speed_mps: Positive
-    waypoints_ned_m: Annotated[list[Vector3], Field(min_length=2)]
+    speed_mps: Positive = Field(description="speed of the reference along the path")
+    waypoints_ned_m: Annotated[list[Vector3], Field(min_length=2)] = Field(
+        description="at least two NED points; past the last one the path goes straight on"
+    )
 
 
 class TrafficAircraft(_Section):
     """An aircraft flying at constant velocity, broadcast by the autopilot as ADS-B."""
 
-    icao: Annotated[int, BeforeValidator(_integer), Field(ge=0, le=0xFFFFFF)]
-    callsign: Annotated[str, Field(max_length=8, pattern=r"^[A-Za-z0-9 ]*$")] = ""
+    icao: Annotated[int, BeforeValidator(_integer), Field(ge=0, le=0xFFFFFF)] = Field(
+        description="24-bit ICAO address (unique)"
+    )
+    callsign: Annotated[str, Field(max_length=8, pattern=r"^[A-Za-z0-9 ]*$")] = Field(
+        "", description="up to 8 letters, digits or spaces; default derived from the address"
+    )
     position_ned_m: Vector3 = Field(description="position at t = 0")
-    velocity_ned_mps: Vector3 = (0.0, 0.0, 0.0)
-    radius_m: Positive = 60.0
+    velocity_ned_mps: Vector3 = Field((0.0, 0.0, 0.0), description="constant velocity")
+    radius_m: Positive = Field(60.0, description="true size, for the autopilot's collision check")
 
 
 class SphereObstacle(_Section):
     """A static sphere known from the map."""
 
-    kind: Literal["sphere"]
-    center_ned_m: Vector3
-    radius_m: Positive
+    kind: Literal["sphere"] = Field(description="sphere")
+    center_ned_m: Vector3 = Field(description="centre in the NED frame")
+    radius_m: Positive = Field(description="radius")
 
 
 class CylinderObstacle(_Section):
     """A static vertical cylinder (tower, pillar) from the ground up to ``top_m``."""
 
-    kind: Literal["cylinder"]
-    center_ne_m: Vector2
-    radius_m: Positive
-    top_m: Number = Field(description="metres above the origin")
+    kind: Literal["cylinder"] = Field(description="cylinder")
+    center_ne_m: Vector2 = Field(description="axis position, north and east")
+    radius_m: Positive = Field(description="radius")
+    top_m: Number = Field(description="height of the top, metres above the origin")
 
 
 Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
@@ -241,48 +277,80 @@ Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kin
 class RTA(_Section):
     """Safety-filter and daemon settings."""
 
-    filter: Literal[FILTER_NAMES] = "c3bf"
-    gamma: Positive = 1.0
-    lambda_: Positive = Field(1.0e-4, alias="lambda")
-    margin_m: NonNegative = 30.0
-    traffic_radius_m: NonNegative = 60.0
-    weights: tuple[Positive, Positive, Positive] = (1.0, 1.0, 1.0)
-    slack_weight: Positive = 1.0e6
-    horizon_s: Positive = 60.0
-    stale_after_s: Positive = 0.5
-    track_timeout_s: Positive = 5.0
+    filter: Literal[FILTER_NAMES] = Field(
+        "c3bf", description="none | c3bf | c3bf-backstep | c3bf-backstep-nominal | molnar"
+    )
+    gamma: Positive = Field(1.0, description="class-K gain, alpha(h) = gamma h (1/s)")
+    lambda_: Positive = Field(
+        1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
+    )
+    margin_m: NonNegative = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
+    traffic_radius_m: NonNegative = Field(60.0, description="radius assumed for ADS-B traffic")
+    weights: tuple[Positive, Positive, Positive] = Field(
+        (1.0, 1.0, 1.0), description="diagonal of W, on (A_T, P, Q)"
+    )
+    slack_weight: Positive = Field(
+        1.0e6, description="rho, weight of the squared slack of each barrier row"
+    )
+    horizon_s: Positive = Field(
+        60.0, description="an object enters the QP when it could be reached this soon"
+    )
+    stale_after_s: Positive = Field(
+        0.5, description="own state older than this (vehicle clock): answer nothing, report"
+    )
+    track_timeout_s: Positive = Field(
+        5.0, description="drop an ADS-B track not heard for this long"
+    )
     molnar_lookahead_s: Positive = Field(10.0, description="T of the Molnar et al. barrier")
     molnar_mu: Positive = Field(1.0e-3, description="backstepping scale mu_e of Molnar")
     altitude_lookahead_s: Positive = Field(
         10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
     )
-    max_tracks: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=100_000)] = 1000
-    max_barriers: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=1024)] = 64
+    max_tracks: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=100_000)] = Field(
+        1000, description="capacity of the traffic table"
+    )
+    max_barriers: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=1024)] = Field(
+        64, description="most obstacle rows in one QP (the soonest in reach are kept)"
+    )
 
 
 class Mavlink(_Section):
     """Endpoints, identities and signing."""
 
-    autopilot_url: str = "udpin:127.0.0.1:14560"
-    rta_url: str = "udpout:127.0.0.1:14560"
-    system_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = 1
-    autopilot_component_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = 1
-    rta_component_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = 191
-    signing_key_file: str | None = None
+    autopilot_url: str = Field(
+        "udpin:127.0.0.1:14560", description="where the mock autopilot listens"
+    )
+    rta_url: str = Field("udpout:127.0.0.1:14560", description="how the daemon reaches it")
+    system_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = Field(
+        1, description="the vehicle's system id (autopilot and RTA)"
+    )
+    autopilot_component_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = Field(
+        1, description="the autopilot's component id"
+    )
+    rta_component_id: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=255)] = Field(
+        191, description="the RTA's component id (ONBOARD_COMPUTER)"
+    )
+    signing_key_file: str | None = Field(
+        None,
+        description="32-byte MAVLink 2 signing key, mode 0600 (relative to the mission file); "
+        "null: signing off",
+    )
 
 
 class Mission(_Section):
     """A whole mission file."""
 
-    name: Annotated[str, Field(min_length=1)]
-    origin: Origin
-    sim: Sim = Sim()
-    vehicle: Vehicle
-    mission: MissionPlan
-    traffic: list[TrafficAircraft] = []
-    obstacles: list[Obstacle] = []
-    rta: RTA = RTA()
-    mavlink: Mavlink = Mavlink()
+    name: Annotated[str, Field(min_length=1)] = Field(
+        description="scenario name (default: the file name)"
+    )
+    origin: Origin = Field(description="geodetic origin of the NED frame")
+    sim: Sim = Field(Sim(), description="mock autopilot: steps, rates, lockstep")
+    vehicle: Vehicle = Field(description="own aircraft")
+    mission: MissionPlan = Field(description="desired path")
+    traffic: list[TrafficAircraft] = Field([], description="aircraft broadcast as ADS-B")
+    obstacles: list[Obstacle] = Field([], description="static objects from the map")
+    rta: RTA = Field(RTA(), description="safety filter and daemon")
+    mavlink: Mavlink = Field(Mavlink(), description="endpoints, ids, signing")
     _source: Path | None = PrivateAttr(None)
 
     @property

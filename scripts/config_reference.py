@@ -1,0 +1,139 @@
+"""Write docs/configuration.md: every mission-file key, its default and meaning, from the schema.
+
+The schema in ``fixedwing/mission.py`` is the single source of truth; this script
+renders it so the documentation cannot drift from the code (a test compares the
+committed file with a fresh rendering).
+
+    python scripts/config_reference.py [--output docs/configuration.md]
+"""
+
+import argparse
+import json
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel
+from pydantic_core import PydanticUndefined
+
+from fixedwing.mission import CylinderObstacle, Mission, SphereObstacle
+
+ROOT = Path(__file__).resolve().parent.parent
+OUTPUT = ROOT / "docs" / "configuration.md"
+
+HEADER = """# Mission file reference
+
+One YAML file describes a mission and is read by both `rta` and `sim-autopilot`
+(DESIGN.md section 7). Units are in the key names; angles are degrees. Unknown keys,
+wrong types and impossible values are rejected with the file, the key path and what
+was expected. Numbers may be written as `1e6` (PyYAML reads that as text; the loader
+accepts it). Integers may be hexadecimal (`0xA1B2C3`).
+
+This page is generated from the schema in `fixedwing/mission.py` by
+`python scripts/config_reference.py`; a test fails when it is out of date.
+Keys marked *required* have no default.
+"""
+
+
+def _unwrap(annotation: Any) -> Any:
+    while typing.get_origin(annotation) is Annotated:
+        annotation = typing.get_args(annotation)[0]
+    return annotation
+
+
+def _type_name(annotation: Any) -> str:
+    annotation = _unwrap(annotation)
+    origin = typing.get_origin(annotation)
+    if origin is Literal:
+        return " \\| ".join(f"`{a}`" for a in typing.get_args(annotation))
+    if origin in (Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(annotation))
+    if origin is tuple:
+        return f"list of {len(typing.get_args(annotation))} numbers"
+    if origin is list:
+        item = _type_name(typing.get_args(annotation)[0])
+        return "list of mappings" if "mapping" in item else f"list of {item}"
+    if annotation is type(None):
+        return "null"
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return "mapping"
+    return {float: "number", int: "integer", str: "text", bool: "true/false"}.get(
+        annotation, str(annotation)
+    )
+
+
+def _constraints(info: Any) -> str:
+    words = {
+        "gt": ">",
+        "ge": ">=",
+        "lt": "<",
+        "le": "<=",
+        "min_length": "at least",
+        "max_length": "at most",
+    }
+    parts = []
+    for item in info.metadata:
+        for attr, word in words.items():
+            value = getattr(item, attr, None)
+            if value is not None:
+                parts.append(f"{word} {value}")
+    for arg in typing.get_args(info.annotation)[1:]:
+        for attr, word in words.items():
+            value = getattr(arg, attr, None)
+            if value is not None:
+                parts.append(f"{word} {value}")
+    return ", ".join(parts)
+
+
+def _default(info: Any) -> str:
+    if info.default is PydanticUndefined:
+        return "*required*"
+    value = info.default
+    if isinstance(value, BaseModel):
+        return "(section defaults)"
+    return f"`{json.dumps(value)}`"
+
+
+def _rows(model: type[BaseModel], prefix: str) -> list[str]:
+    rows = []
+    for name, info in model.model_fields.items():
+        key = f"{prefix}{info.alias or name}"
+        inner = _unwrap(info.annotation)
+        rows.append(
+            f"| `{key}` | {_type_name(info.annotation)} | {_default(info)} | "
+            f"{_constraints(info)} | {info.description or ''} |"
+        )
+        if isinstance(inner, type) and issubclass(inner, BaseModel):
+            rows += _rows(inner, f"{key}.")
+        elif typing.get_origin(inner) is list:
+            item = _unwrap(typing.get_args(inner)[0])
+            if isinstance(item, type) and issubclass(item, BaseModel):
+                rows += _rows(item, f"{key}[].")
+    return rows
+
+
+def render() -> str:
+    """The whole reference page."""
+    table = ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+    table += _rows(Mission, "")
+    obstacles = []
+    for model in (SphereObstacle, CylinderObstacle):
+        kind = model.model_fields["kind"].description
+        obstacles += [f"\n### `obstacles[]` with `kind: {kind}`\n"]
+        obstacles += ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
+        obstacles += _rows(model, "obstacles[].")
+    return HEADER + "\n## Keys\n\n" + "\n".join(table) + "\n" + "\n".join(obstacles) + "\n"
+
+
+def main() -> None:
+    """Command line: write the page."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--output", type=Path, default=OUTPUT)
+    args = parser.parse_args()
+    args.output.write_text(render(), encoding="utf-8")
+    print(f"wrote {args.output}")
+
+
+if __name__ == "__main__":
+    main()
