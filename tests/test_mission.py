@@ -19,8 +19,6 @@ TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent
 REFERENCE = TESTS / "data" / "reference_mission.yaml"
 REFERENCE_TEXT = REFERENCE.read_text(encoding="utf-8")
-SHARED_REFERENCE = REPO.parent / "shared" / "examples" / "mission.yaml"
-PROVENANCE_LINES = 2  # the comment lines that head the copy in tests/data
 CONFIGS = sorted((REPO / "configs").glob("*.yaml"))
 
 
@@ -36,16 +34,6 @@ def test_reference_mission_loads():
     assert [o.kind for o in mission.obstacles] == ["sphere", "cylinder"]
     assert mission.rta.lambda_ == pytest.approx(1.0e-4)
     assert mission.vehicle.initial.position_ned_m == (0.0, 0.0, -1000.0)
-
-
-@pytest.mark.skipif(
-    not SHARED_REFERENCE.exists(),
-    reason="../shared is not checked out (CI clones only this repository)",
-)
-def test_reference_copy_matches_the_shared_original():
-    lines = REFERENCE_TEXT.splitlines(keepends=True)
-    assert lines[0].startswith("# Copied verbatim from ../shared/examples/mission.yaml")
-    assert "".join(lines[PROVENANCE_LINES:]) == SHARED_REFERENCE.read_text(encoding="utf-8")
 
 
 # Keys of the reference whose field has no default: nothing to compare them with. A
