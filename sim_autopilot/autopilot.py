@@ -15,12 +15,15 @@ One control step at simulated time ``t_k`` (every ``1 / sim.telemetry_hz``):
    nominal one (and count a failsafe event when control is lost).
 
 The deadline (DESIGN.md section 6): in real time, the wall-clock instant of
-``t_{k+1}`` (divided by ``--speed``). In lockstep, the step ends as soon as the RTA's
-answer to this ATTITUDE_TARGET arrives, or after ``sim.lockstep_timeout_s`` (a
-missed step). After a miss the wait is cut to :data:`RETRY_WAIT_S` until an answer
-is on time again, and while no RTA HEARTBEAT has been heard for
-:data:`RTA_SILENCE_S` the autopilot does not wait at all, so a dead RTA costs
-seconds, not minutes; a restarted one is waited for again.
+``t_{k+1}`` (divided by ``--speed``); when the autopilot has fallen behind that
+schedule, it still gives the RTA :data:`MIN_ANSWER_WINDOW_S` and moves on as soon as
+the answer arrives, so its own lateness is not counted as the RTA's miss. In
+lockstep, the step ends as soon as the RTA's answer to this ATTITUDE_TARGET
+arrives, or after ``sim.lockstep_timeout_s`` (a missed step). After a miss the wait
+is cut to :data:`RETRY_WAIT_S` until an answer is on time again, and while no
+message from the RTA has been heard for :data:`RTA_SILENCE_S` the autopilot does
+not wait at all, so a dead RTA costs seconds, not minutes; a restarted one is
+waited for again.
 """
 
 import logging
@@ -42,11 +45,18 @@ from sim_autopilot.flight import Flight
 from sim_autopilot.metrics import write_result
 from sim_autopilot.offboard import OffboardGate
 
-__all__ = ["AutopilotOptions", "MockAutopilot", "RETRY_WAIT_S", "RTA_SILENCE_S"]
+__all__ = [
+    "AutopilotOptions",
+    "MockAutopilot",
+    "MIN_ANSWER_WINDOW_S",
+    "RETRY_WAIT_S",
+    "RTA_SILENCE_S",
+]
 
 log = logging.getLogger("sim_autopilot")
 
 RETRY_WAIT_S = 0.02
+MIN_ANSWER_WINDOW_S = 0.005
 RTA_SILENCE_S = 2.0
 _PREFLIGHT_REPEAT_S = 0.2
 _HEARTBEAT_PERIOD_S = 1.0
@@ -171,7 +181,9 @@ class MockAutopilot:
         nominal = self.flight.nominal()
         while not self._stop and time.monotonic() < deadline:
             self._send_step(nominal, heartbeat_due=True)
-            if self._read_until(time.monotonic() + _PREFLIGHT_REPEAT_S, answer_ms=0):
+            if self._read_until(
+                time.monotonic() + _PREFLIGHT_REPEAT_S, answer_ms=0, stop_at_answer=True
+            ):
                 log.info("RTA answered: taking off")
                 return
         if self.options.wait_rta_s > 0:
@@ -186,10 +198,18 @@ class MockAutopilot:
         heartbeat_due = time.monotonic() - self._last_heartbeat >= _HEARTBEAT_PERIOD_S
         self._send_step(nominal, heartbeat_due)
         if self.options.lockstep:
-            answered = self._read_until(time.monotonic() + self._lockstep_wait(), answer_ms=t_ms)
+            answered = self._read_until(
+                time.monotonic() + self._lockstep_wait(), answer_ms=t_ms, stop_at_answer=True
+            )
         else:
             next_t = (self._step + 1) * flight.period_steps * flight.dt_s
-            answered = self._read_until(wall_start + next_t / self.options.speed, answer_ms=t_ms)
+            scheduled = wall_start + next_t / self.options.speed
+            earliest = time.monotonic() + MIN_ANSWER_WINDOW_S
+            # behind its own clock, the autopilot still gives the RTA a short window and
+            # moves on as soon as the answer is in; on schedule it keeps the schedule
+            answered = self._read_until(
+                max(scheduled, earliest), answer_ms=t_ms, stop_at_answer=earliest > scheduled
+            )
         if not answered and self.gate.accepted:
             flight.recorder.rta_missed_steps += 1
         self._on_time = answered
@@ -232,14 +252,14 @@ class MockAutopilot:
         ):
             self._send(msg)
 
-    def _read_until(self, deadline: float, answer_ms: int) -> bool:
-        """Handle input until ``deadline`` (wall clock); in lockstep stop at the answer."""
+    def _read_until(self, deadline: float, answer_ms: int, stop_at_answer: bool) -> bool:
+        """Handle input until ``deadline`` (wall clock), or until the answer if asked to."""
         answered = False
         while True:
             remaining = deadline - time.monotonic()
             for msg in self.link.poll(max(remaining, 0.0)):
                 answered |= self._handle(msg, answer_ms)
-            if self._stop or time.monotonic() >= deadline or (answered and self.options.lockstep):
+            if self._stop or time.monotonic() >= deadline or (answered and stop_at_answer):
                 return answered
 
     def _handle(self, msg: mavlink2.MAVLink_message, answer_ms: int) -> bool:

@@ -52,7 +52,10 @@ class Backstepped(Barrier):
 
     def row(self, aircraft: AircraftKinematics) -> BarrierRow:
         """CBF row of ``h_B`` in ``u = [A_T, P, Q]``."""
-        base = self.inner.row(aircraft)
+        return self.extend(self.inner.row(aircraft), aircraft)
+
+    def extend(self, base: BarrierRow, aircraft: AircraftKinematics) -> BarrierRow:
+        """The backstepped row from the inner barrier's row (already evaluated)."""
         error = self.reference.value_radps - aircraft.yaw_rate_radps
         return BarrierRow(
             name=self.name,

@@ -11,6 +11,7 @@ barriers use to find a safe yaw rate.
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,9 +20,10 @@ from fixedwing import dubins
 __all__ = ["AircraftKinematics", "BarrierRow", "Barrier", "ObstacleBarrier"]
 
 
-@dataclass(frozen=True, slots=True)
-class BarrierRow:
+class BarrierRow(NamedTuple):
     """One CBF constraint ``Lf_h + Lg_h . u + gamma h >= 0``.
+
+    A named tuple: immutable, and cheap to build (many are built per setpoint).
 
     Attributes
     ----------
@@ -152,3 +154,7 @@ class ObstacleBarrier(Barrier):
     @abstractmethod
     def kinematic_row(self, aircraft: AircraftKinematics) -> BarrierRow:
         """The same barrier's row in ``w = [A_T, Q, R]`` through ``v' = M(x) w``."""
+
+    def both_rows(self, aircraft: AircraftKinematics) -> tuple[BarrierRow, BarrierRow]:
+        """:meth:`row` and :meth:`kinematic_row` together (subclasses share the work)."""
+        return self.row(aircraft), self.kinematic_row(aircraft)

@@ -118,3 +118,12 @@ class CollisionCone(ObstacleBarrier):
         motion, r = self.motion(aircraft)
         h, dh_dp, dh_dv, inside = self.value(motion.p, motion.v, r)
         return kinematic_row(self.name, h, dh_dp, dh_dv, motion, inside)
+
+    def both_rows(self, aircraft: AircraftKinematics) -> tuple[BarrierRow, BarrierRow]:
+        """Both rows from one evaluation of the relative motion and the barrier."""
+        motion, r = self.motion(aircraft)
+        h, dh_dp, dh_dv, inside = self.value(motion.p, motion.v, r)
+        return (
+            dynamic_row(self.name, h, dh_dp, dh_dv, motion, inside),
+            kinematic_row(self.name, h, dh_dp, dh_dv, motion, inside),
+        )

@@ -12,7 +12,7 @@ which the naive cone cannot.
 
 import numpy as np
 
-from rta.barriers.base import AircraftKinematics, BarrierRow, ObstacleBarrier
+from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.solve import StepSolution, solve_cbf_qp
 
@@ -58,15 +58,19 @@ class SafeYawRate:
     def solve(
         self,
         aircraft: AircraftKinematics,
-        barriers: list[ObstacleBarrier],
+        kinematic_rows: list[BarrierRow],
         w_des: np.ndarray,
     ) -> StepSolution:
-        """Filter ``w_des = [A_T, Q, R_d]``; ``result.u[2]`` is ``R*`` (rad/s)."""
+        """Filter ``w_des = [A_T, Q, R_d]`` through the obstacles' kinematic rows.
+
+        ``result.u[2]`` is ``R*`` (rad/s). The rows come from
+        :meth:`~rta.barriers.base.ObstacleBarrier.both_rows`.
+        """
         r_max = aircraft.max_yaw_rate_radps(self.bank_max_rad)
         w_min = np.array([self.accel_mps2[0], self.pitch_rate_radps[0], -r_max])
         w_max = np.array([self.accel_mps2[1], self.pitch_rate_radps[1], r_max])
         V = float(aircraft.x[6])
-        rows = [b.kinematic_row(aircraft) for b in barriers]
+        rows = list(kinematic_rows)
         rows.append(BarrierRow("speed-min", V - self.speed_mps[0], 0.0, np.array([1.0, 0, 0])))
         rows.append(BarrierRow("speed-max", self.speed_mps[1] - V, 0.0, np.array([-1.0, 0, 0])))
         return solve_cbf_qp(

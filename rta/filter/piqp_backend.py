@@ -1,13 +1,17 @@
 """PIQP's dense solver behind one small adapter: the only module that imports piqp.
 
-A PIQP solver has fixed dimensions, while the number of active barriers changes
-from step to step. The adapter keeps one solver per capacity (1, 2, 4, ... rows),
-each set up once on first use and afterwards only updated (the Hessian only when
-it changed, which is rare: it holds the weights): a step with ``m`` rows
-uses the smallest capacity ``>= m`` and pads the rest with rows ``0 >= -1`` whose
-slacks stay at zero. So the cost follows the number of nearby objects, and no step
-pays for a setup after warm-up. PIQP takes no initial guess; ``result.x`` is a live
-view that the next solve overwrites, so it is copied.
+A PIQP solver has fixed dimensions, while the number of rows that can bind changes
+from step to step. The adapter keeps one solver per problem size, each set up once
+on first use and afterwards only updated with what changed since its last solve:
+the linear cost, the rows and their bounds every time, the Hessian and the input
+box only when they differ (the Hessian holds the weights and the rows'
+priorities; the box moves only for the kinematic filter's yaw-rate bound). So no
+step pays for a setup after warm-up, and none for padding. PIQP takes no initial
+guess; ``result.x`` is a live view that the next solve overwrites, so it is copied.
+
+Settings: PIQP's own equilibration is off (``preconditioner_iter = 0``): the rows
+arrive scaled (:mod:`rta.filter.qp`), and it cost 30 % of the solve time here for
+the same solution to 1e-9.
 """
 
 import time
@@ -20,6 +24,8 @@ from rta.filter.qp import QPProblem
 
 __all__ = ["QPSolution", "PiqpDense"]
 
+_MAX_CACHED_SIZES = 128
+
 
 @dataclass(frozen=True)
 class QPSolution:
@@ -28,7 +34,7 @@ class QPSolution:
     Attributes
     ----------
     z : numpy.ndarray, shape (n,)
-        ``[u, s]``, a copy of PIQP's result (unpadded).
+        ``[u, s]``, a copy of PIQP's result.
     solved : bool
         PIQP reported ``PIQP_SOLVED``.
     status : str
@@ -46,57 +52,51 @@ class QPSolution:
     solve_time_s: float
 
 
-class _Bucket:
-    """One PIQP dense solver for problems with up to ``capacity`` rows."""
+class _SizedSolver:
+    """One PIQP dense solver for problems of exactly one size."""
 
-    def __init__(self, capacity: int, max_iter: int) -> None:
-        self.capacity = capacity
-        n = 3 + capacity
-        self.H = np.zeros((n, n), order="F")
-        self.c = np.zeros(n)
-        self.G = np.zeros((capacity, n), order="F")
-        self.lower = np.full(capacity, -1.0)
-        self.upper = np.full(capacity, np.inf)
-        self.z_min = np.zeros(n)
-        self.z_max = np.full(n, np.inf)
+    def __init__(self, problem: QPProblem, max_iter: int) -> None:
         self.solver = piqp.DenseSolver()
         self.solver.settings.max_iter = max_iter
-        # rows arrive scaled (rta.filter.qp), so PIQP's own equilibration only costs
-        # time: measured 30 % fewer microseconds and iterations, same solution to 1e-9
         self.solver.settings.preconditioner_iter = 0
-        self.ready = False
-        self._hessian_changed = True
+        self.upper = np.full(problem.num_rows, np.inf)
+        self.H = np.asfortranarray(problem.H)
+        self.z_min = problem.z_min.copy()
+        self.z_max = problem.z_max.copy()
+        self.solver.setup(
+            self.H,
+            problem.c,
+            None,
+            None,
+            np.asfortranarray(problem.G),
+            problem.lower,
+            self.upper,
+            self.z_min,
+            self.z_max,
+        )
+        self.fresh = True
 
-    def load(self, problem: QPProblem) -> None:
-        m = problem.num_rows
-        diagonal = np.diagonal(self.H).copy()
-        diagonal[: 3 + m] = np.diagonal(problem.H)
-        diagonal[3 + m :] = problem.H[3, 3] if m else 1.0
-        if self._hessian_changed or not np.array_equal(diagonal, np.diagonal(self.H)):
-            self._hessian_changed = True
-            self.H[:] = np.diag(diagonal)
-        self.c[:] = 0.0
-        self.c[: 3 + m] = problem.c
-        self.G[:] = 0.0
-        self.G[:m, : 3 + m] = problem.G
-        self.lower[:] = -1.0
-        self.lower[:m] = problem.lower
-        self.z_min[:3] = problem.z_min[:3]
-        self.z_max[:3] = problem.z_max[:3]
-
-    def solve(self) -> piqp.Status:
-        if self.ready:
-            hessian = self.H if self._hessian_changed else None
-            self.solver.update(
-                P=hessian, c=self.c, G=self.G, h_l=self.lower, x_l=self.z_min, x_u=self.z_max
-            )
-            self._hessian_changed = False
+    def solve(self, problem: QPProblem) -> piqp.Status:
+        if self.fresh:
+            self.fresh = False
         else:
-            self.solver.setup(
-                self.H, self.c, None, None, self.G, self.lower, self.upper, self.z_min, self.z_max
+            H = None
+            if not np.array_equal(problem.H, self.H):
+                self.H = H = np.asfortranarray(problem.H)
+            z_min = z_max = None
+            if not (
+                np.array_equal(problem.z_min, self.z_min)
+                and np.array_equal(problem.z_max, self.z_max)
+            ):
+                self.z_min, self.z_max = z_min, z_max = problem.z_min.copy(), problem.z_max.copy()
+            self.solver.update(
+                P=H,
+                c=problem.c,
+                G=np.asfortranarray(problem.G),
+                h_l=problem.lower,
+                x_l=z_min,
+                x_u=z_max,
             )
-            self.ready = True
-            self._hessian_changed = False
         return self.solver.solve()
 
 
@@ -111,23 +111,22 @@ class PiqpDense:
 
     def __init__(self, max_iter: int = 100) -> None:
         self.max_iter = max_iter
-        self._buckets: dict[int, _Bucket] = {}
+        self._solvers: dict[int, _SizedSolver] = {}
 
     def solve(self, problem: QPProblem) -> QPSolution:
         """Solve one problem; never raises for numerical trouble, reports it instead."""
         m = problem.num_rows
-        capacity = 1 << max(m - 1, 0).bit_length()
-        bucket = self._buckets.get(capacity)
-        if bucket is None:
-            bucket = self._buckets[capacity] = _Bucket(capacity, self.max_iter)
         start = time.perf_counter()
-        bucket.load(problem)
-        status = bucket.solve()
+        sized = self._solvers.get(m)
+        if sized is None:
+            if len(self._solvers) >= _MAX_CACHED_SIZES:
+                self._solvers.clear()
+            sized = self._solvers[m] = _SizedSolver(problem, self.max_iter)
+        status = sized.solve(problem)
         elapsed = time.perf_counter() - start
-        result = bucket.solver.result
-        z = np.array(result.x[: 3 + m], dtype=float)
+        result = sized.solver.result
         return QPSolution(
-            z=z,
+            z=np.array(result.x, dtype=float),
             solved=status == piqp.PIQP_SOLVED,
             status=status.name,
             iterations=int(result.info.iter),
@@ -136,4 +135,4 @@ class PiqpDense:
 
     def reset(self) -> None:
         """Forget every set-up solver (after a failure, the next solve starts fresh)."""
-        self._buckets.clear()
+        self._solvers.clear()

@@ -22,7 +22,7 @@ import numpy as np
 
 from fixedwing.mission import Mission
 from rta.barriers.backstep import Backstepped, YawRateReference
-from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow
+from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.envelope import FlightEnvelope, envelope_rows
 from rta.barriers.relative import ObjectState
 from rta.filter.kinematic import SafeYawRate
@@ -256,20 +256,25 @@ class SafetyFilter:
             aircraft, traffic, s.traffic_radius_m, s.static_objects, s.horizon_s, s.max_barriers
         )
         obstacle_barriers = [s.policy.barrier(obj) for obj in selection.objects]
-        barriers: list[Barrier] = list(obstacle_barriers)
         reference = None
         solve_time = 0.0
-        if s.policy.yaw_reference != "none":
-            if s.policy.yaw_reference == "safe" and obstacle_barriers:
+        if s.policy.yaw_reference == "none":
+            obstacle_rows = [b.row(aircraft) for b in obstacle_barriers]
+        else:
+            pairs = [b.both_rows(aircraft) for b in obstacle_barriers]
+            if s.policy.yaw_reference == "safe" and pairs:
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
-                kinematic = self._kinematic.solve(aircraft, obstacle_barriers, w_des)
+                kinematic = self._kinematic.solve(aircraft, [k for _, k in pairs], w_des)
                 value = float(kinematic.u[2])
                 solve_time += kinematic.solve_time_s
             else:
                 value = float(yaw_rate_des_radps)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
-            barriers = [Backstepped(b, reference, s.policy.backstep_scale) for b in barriers]
-        rows = (*(b.row(aircraft) for b in barriers), *envelope_rows(aircraft, s.envelope))
+            obstacle_rows = [
+                Backstepped(b, reference, s.policy.backstep_scale).extend(row, aircraft)
+                for b, (row, _) in zip(obstacle_barriers, pairs, strict=True)
+            ]
+        rows = (*obstacle_rows, *envelope_rows(aircraft, s.envelope))
         step = solve_cbf_qp(
             self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
         )

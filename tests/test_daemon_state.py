@@ -1,0 +1,504 @@
+"""The daemon's view of the world, message by message: traffic table, own state, core holds.
+
+Every message here is built by the mock autopilot's own encoders
+(:mod:`sim_autopilot.telemetry`) and crosses a real MAVLink 2 pack and parse, so
+the daemon's parts see the integers and float32 values a socket would give them.
+"""
+
+import math
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.mission import load_mission
+from fixedwing.thrust import ThrustMap
+from rta.daemon.core import RTACore
+from rta.daemon.own_state import OwnState
+from rta.daemon.traffic import TrafficTable
+from sim_autopilot import telemetry
+from sim_autopilot.offboard import OffboardGate
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+ENCODER = mavlink2.MAVLink(None, 1, 1)
+ICAO = 0xB20001
+
+
+def over_the_wire(msg, system_id=1, component_id=1):
+    """``msg`` packed by ``system_id/component_id`` and parsed back, as a socket delivers it."""
+    frame = msg.pack(mavlink2.MAVLink(None, system_id, component_id))
+    parsed = mavlink2.MAVLink(None).parse_buffer(frame)
+    assert parsed is not None and len(parsed) == 1, f"{msg.get_type()} did not parse back"
+    return parsed[0]
+
+
+def adsb(position_ned_m, velocity_ned_mps, origin, icao=ICAO, **fields):
+    """An ADSB_VEHICLE from the autopilot's encoder, with ``fields`` overwritten, parsed back."""
+    msg = telemetry.adsb_vehicle(
+        ENCODER,
+        icao,
+        "TEST",
+        np.asarray(position_ned_m, dtype=float),
+        np.asarray(velocity_ned_mps, dtype=float),
+        origin,
+    )
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return over_the_wire(msg)
+
+
+def table_at(origin, max_tracks=8, timeout_s=5.0):
+    table = TrafficTable(max_tracks, timeout_s)
+    table.set_origin(origin)
+    return table
+
+
+def only_track(table, t_s):
+    snapshot = table.snapshot(t_s)
+    assert len(snapshot) == 1, f"expected one track, found {len(snapshot)}"
+    return snapshot.position_ned_m[0], snapshot.velocity_ned_mps[0]
+
+
+# --------------------------------------------------------------------------------------
+# Traffic table: geodesy, velocity, prediction
+
+ORIGINS = [
+    pytest.param(GeodeticOrigin(47.3977, 8.5456, 488.0), id="uav-configs"),
+    pytest.param(GeodeticOrigin(13.0213, 77.5670, 900.0), id="reference-mission"),
+    pytest.param(GeodeticOrigin(-33.95, 151.18, 6.0), id="southern-hemisphere"),
+    pytest.param(GeodeticOrigin(52.0, 179.95, 20.0), id="antimeridian"),
+    pytest.param(GeodeticOrigin(69.5, -20.0, 0.0), id="arctic"),
+]
+
+
+@pytest.mark.parametrize("origin", ORIGINS)
+def test_adsb_fields_round_trip_to_the_track_within_ten_centimetres_at_10_km(origin):
+    for bearing_deg in range(0, 360, 45):
+        b = math.radians(bearing_deg)
+        for down_m in (150.0, 0.0, -150.0, -3000.0):
+            position = np.array([10_000.0 * math.cos(b), 10_000.0 * math.sin(b), down_m])
+            table = table_at(origin)
+            assert table.offer(adsb(position, [0, 0, 0], origin), 1.0, None) is None
+            track, _ = only_track(table, 1.0)
+            error = np.linalg.norm(track - position)
+            assert error < 0.1, f"bearing {bearing_deg} deg, d {down_m} m: {error:.3f} m off"
+
+
+@pytest.mark.parametrize(
+    "velocity",
+    [(20.0, 0.0, 0.0), (0.0, -25.0, 0.0), (-14.7, 3.2, 0.0), (10.0, 10.0, -4.0), (0.0, 30.0, 6.5),
+     (-180.0, -20.0, 12.0), (0.0, 0.0, -3.0)],
+)  # fmt: skip
+def test_velocity_from_heading_and_speeds_with_vertical_speed_positive_up(velocity):
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    msg = adsb([500.0, -200.0, -150.0], velocity, origin)
+    vn, ve, vd = velocity
+    assert msg.ver_velocity == round(-vd * 100.0), "ADS-B vertical speed is positive up, cm/s"
+    assert msg.hor_velocity == round(math.hypot(vn, ve) * 100.0)
+    table = table_at(origin)
+    assert table.offer(msg, 0.0, None) is None
+    _, track_velocity = only_track(table, 0.0)
+    # heading in cdeg and speeds in cm/s: a few mm/s of quantisation
+    np.testing.assert_allclose(track_velocity, velocity, atol=0.02)
+    assert track_velocity[2] == pytest.approx(vd, abs=0.005)
+
+
+def test_tracks_are_predicted_to_the_present_with_constant_velocity():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    position = np.array([300.0, 441.0, -150.3])
+    velocity = np.array([1.5, -14.7, 2.0])
+    table = table_at(origin)
+    assert table.offer(adsb(position, velocity, origin), 10.0, None) is None
+    for t_s in (10.0, 10.5, 12.0, 14.9):
+        track, track_velocity = only_track(table, t_s)
+        np.testing.assert_allclose(track, position + (t_s - 10.0) * velocity, atol=0.1)
+        np.testing.assert_allclose(track_velocity, velocity, atol=0.02)
+
+
+def test_time_since_last_contact_dates_the_report_back():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    position = np.array([0.0, 1000.0, -150.0])
+    velocity = np.array([0.0, -20.0, 0.0])
+    table = table_at(origin)
+    assert table.offer(adsb(position, velocity, origin, tslc=2), 10.0, None) is None
+    track, _ = only_track(table, 10.0)  # the report is 2 s old: the aircraft has moved on
+    np.testing.assert_allclose(track, position + 2.0 * velocity, atol=0.1)
+
+
+def test_tracks_expire_after_the_track_timeout():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    table = table_at(origin, timeout_s=5.0)
+    assert table.offer(adsb([0, 500, -150], [0, -10, 0], origin), 2.0, None) is None
+    assert table.offer(adsb([0, 900, -150], [0, -10, 0], origin, icao=ICAO + 1), 4.0, None) is None
+    assert len(table.snapshot(6.9)) == 2
+    assert len(table.snapshot(7.1)) == 1, "a track past its time-out must not be predicted"
+    assert table.expire(6.9) == 0 and len(table) == 2
+    assert table.expire(7.1) == 1 and len(table) == 1
+    assert table.snapshot(7.1).icao.tolist() == [ICAO + 1]
+    # the same address heard again is a fresh track in the freed slot
+    assert table.offer(adsb([0, 400, -150], [0, -10, 0], origin), 8.0, None) is None
+    assert table.expire(9.5) == 1 and table.snapshot(9.5).icao.tolist() == [ICAO]
+
+
+def test_a_report_refreshes_its_track_instead_of_adding_one():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    table = table_at(origin)
+    for t_s, east in ((0.0, 1000.0), (0.5, 990.0), (1.0, 980.0)):
+        assert table.offer(adsb([0, east, -150], [0, -20, 0], origin), t_s, None) is None
+    track, _ = only_track(table, 1.0)
+    assert track[1] == pytest.approx(980.0, abs=0.1)
+    assert table.accepted == 3
+
+
+# --------------------------------------------------------------------------------------
+# Traffic table: the bound on tracks and who gets a slot
+
+
+def test_the_number_of_tracks_is_bounded_and_far_tracks_cannot_push_out_a_near_one():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    own = np.array([0.0, 0.0, -150.0])
+    table = table_at(origin, max_tracks=3)
+    near = {ICAO + i: [0.0, 200.0 + 100.0 * i, -150.0] for i in range(3)}
+    for icao, position in near.items():
+        assert table.offer(adsb(position, [0, -10, 0], origin, icao=icao), 1.0, own) is None
+    flood = [ICAO + 100 + i for i in range(50)]
+    for i, icao in enumerate(flood):
+        far = [20_000.0 * math.cos(i), 20_000.0 * math.sin(i), -150.0]
+        assert table.offer(adsb(far, [0, 0, 0], origin, icao=icao), 1.0, own) == "table_full"
+    assert len(table) == 3
+    assert sorted(table.snapshot(1.0).icao.tolist()) == sorted(near)
+    assert table.rejected["table_full"] == 50
+
+    # a newcomer nearer than the farthest track takes that track's slot
+    assert table.offer(adsb([0, 50, -150], [0, 0, 0], origin, icao=ICAO + 9), 1.0, own) is None
+    assert sorted(table.snapshot(1.0).icao.tolist()) == [ICAO, ICAO + 1, ICAO + 9]
+    assert table.rejected["evicted_far_track"] == 1
+    # the evicted address is just another far newcomer now
+    reason = table.offer(adsb(near[ICAO + 2], [0, 0, 0], origin, icao=ICAO + 2), 1.0, own)
+    assert reason == "table_full"
+
+
+def test_a_full_table_without_own_position_takes_no_newcomer():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    table = table_at(origin, max_tracks=2)
+    for i in range(2):
+        far = adsb([0, 5000, -150], [0, 0, 0], origin, icao=ICAO + i)
+        assert table.offer(far, 0.0, None) is None
+    near = adsb([0, 10, -150], [0, 0, 0], origin, icao=ICAO + 5)
+    assert table.offer(near, 0.0, None) == "table_full"
+
+
+def test_a_full_table_first_drops_expired_tracks():
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    own = np.array([0.0, 0.0, -150.0])
+    table = table_at(origin, max_tracks=2, timeout_s=5.0)
+    assert table.offer(adsb([0, 100, -150], [0, 0, 0], origin, icao=ICAO), 0.0, own) is None
+    assert table.offer(adsb([0, 200, -150], [0, 0, 0], origin, icao=ICAO + 1), 4.0, own) is None
+    far = adsb([0, 9000, -150], [0, 0, 0], origin, icao=ICAO + 2)
+    assert table.offer(far, 6.0, own) is None, "the expired near track must make room"
+    assert sorted(table.snapshot(6.0).icao.tolist()) == [ICAO + 1, ICAO + 2]
+    assert table.rejected["evicted_far_track"] == 0
+
+
+# --------------------------------------------------------------------------------------
+# Traffic table: rejections, counted by reason
+
+ORIGIN = GeodeticOrigin(47.3977, 8.5456, 488.0)
+FLAGS = telemetry.ADSB_FLAGS
+NO_COORDS = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_COORDS
+NO_ALTITUDE = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_ALTITUDE
+BAD_REPORTS = [
+    pytest.param({"flags": NO_COORDS}, "invalid_flags", id="no-coords"),
+    pytest.param({"flags": NO_ALTITUDE}, "invalid_flags", id="no-alt"),
+    pytest.param({"flags": 0}, "invalid_flags", id="no-flags"),
+    pytest.param({"lat": 2_000_000_000}, "lat_lon_out_of_range", id="lat-200deg"),
+    pytest.param({"lat": -910_000_000}, "lat_lon_out_of_range", id="lat-minus-91deg"),
+    pytest.param({"lon": 1_800_000_001}, "lat_lon_out_of_range", id="lon-beyond-180"),
+    pytest.param({"altitude": 60_000_000}, "altitude_out_of_range", id="alt-60km"),
+    pytest.param({"altitude": -2_000_000}, "altitude_out_of_range", id="alt-minus-2km"),
+    pytest.param({"heading": 36000}, "heading_out_of_range", id="heading-36000"),
+    pytest.param({"heading": 65535}, "heading_out_of_range", id="heading-max"),
+    pytest.param({"hor_velocity": 65535}, "speed_out_of_range", id="hor-655mps"),
+    pytest.param({"ver_velocity": 32767}, "speed_out_of_range", id="ver-up-327mps"),
+    pytest.param({"ver_velocity": -20000}, "speed_out_of_range", id="ver-down-200mps"),
+    pytest.param({"ICAO_address": 0x1000000}, "bad_icao", id="icao-25-bits"),
+    pytest.param({"tslc": 6}, "too_old", id="tslc-beyond-timeout"),
+    pytest.param({"tslc": 255}, "too_old", id="tslc-max"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("fields", "reason"), BAD_REPORTS)
+def test_impossible_reports_are_rejected_and_counted_by_reason(fields, reason):
+    table = table_at(ORIGIN, timeout_s=5.0)
+    msg = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, **fields)
+    assert table.offer(msg, 10.0, None) == reason
+    assert table.rejected == Counter({reason: 1})
+    assert len(table) == 0 and table.accepted == 0
+
+
+def test_reports_before_the_origin_is_known_are_rejected():
+    table = TrafficTable(8, 5.0)
+    assert table.offer(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN), 1.0, None) == "no_origin"
+    assert table.rejected == Counter({"no_origin": 1})
+
+
+def test_a_report_without_velocity_is_kept_still_and_counted():
+    table = table_at(ORIGIN)
+    flags = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_VELOCITY
+    msg = adsb([0, 500, -150], [0, -14.7, 2.0], ORIGIN, flags=flags, heading=40000)
+    assert table.offer(msg, 1.0, None) is None, "heading is not checked when it is not valid"
+    _, velocity = only_track(table, 1.0)
+    np.testing.assert_allclose(velocity, [0.0, 0.0, 2.0], atol=0.005)  # descending
+    assert table.degraded == Counter({"no_velocity": 1})
+
+
+def test_the_core_counts_traffic_rejections_by_reason():
+    core = ready_core()
+    for fields, count in (({"heading": 36000}, 2), ({"lat": 2_000_000_000}, 1), ({"tslc": 50}, 3)):
+        for _ in range(count):
+            assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, **fields)) == []
+    spoofed = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)
+    assert core.handle(over_the_wire(spoofed, system_id=2, component_id=1)) == []
+    assert core.counters["adsb_heading_out_of_range"] == 2
+    assert core.counters["adsb_lat_lon_out_of_range"] == 1
+    assert core.counters["adsb_too_old"] == 3
+    assert core.counters["spoofed_source"] == 1
+    assert len(core.traffic) == 0
+
+
+# --------------------------------------------------------------------------------------
+# Own state
+
+
+def attitude(t_ms, roll=0.0, pitch=0.0, yaw=1.57):
+    return over_the_wire(ENCODER.attitude_encode(t_ms, roll, pitch, yaw, 0.0, 0.0, 0.0))
+
+
+def position(t_ms, x=0.0, y=0.0, z=-150.0):
+    return over_the_wire(ENCODER.local_position_ned_encode(t_ms, x, y, z, 0.0, 25.0, 0.0))
+
+
+def vfr_hud(airspeed=25.0):
+    return over_the_wire(ENCODER.vfr_hud_encode(airspeed, airspeed, 90, 45, 638.0, 0.0))
+
+
+@pytest.mark.parametrize(
+    ("msg", "reason"),
+    [
+        (attitude(1000, roll=math.nan), "attitude_non_finite"),
+        (attitude(1000, yaw=math.inf), "attitude_non_finite"),
+        (attitude(1000, pitch=1.6), "attitude_out_of_range"),
+        (attitude(1000, roll=-3.2), "attitude_out_of_range"),
+        (position(1000, x=math.nan), "position_non_finite"),
+        (position(1000, z=-math.inf), "position_non_finite"),
+        (position(1000, y=2.0e7), "position_out_of_range"),
+        (vfr_hud(math.nan), "airspeed_non_finite"),
+        (vfr_hud(math.inf), "airspeed_non_finite"),
+        (vfr_hud(-1.0), "airspeed_out_of_range"),
+        (vfr_hud(5000.0), "airspeed_out_of_range"),
+    ],
+    ids=lambda v: v if isinstance(v, str) else None,
+)
+def test_impossible_own_state_is_rejected_and_counted(msg, reason):
+    own = OwnState()
+    for good in (attitude(900), position(900), vfr_hud()):
+        assert own.offer(good)
+    before = own.sample(0.9)
+    assert not own.offer(msg)
+    assert own.rejected == Counter({reason: 1})
+    after = own.sample(0.9)
+    np.testing.assert_array_equal(after.x, before.x)  # the last good value is kept
+    assert np.all(np.isfinite(after.x))
+
+
+def test_the_sample_is_as_old_as_its_oldest_part():
+    own = OwnState()
+    assert own.sample(0.0) is None
+    own.observe_time(1000)
+    assert own.offer(position(1000, x=10.0))
+    assert own.sample(1.0) is None, "no attitude and no airspeed yet"
+    own.observe_time(1200)
+    assert own.offer(attitude(1200, roll=0.1))
+    own.observe_time(1300)
+    assert own.offer(vfr_hud(24.0))  # VFR_HUD has no time: the latest vehicle time seen
+    sample = own.sample(1.5)
+    np.testing.assert_allclose(sample.x, [10.0, 0.0, -150.0, 0.1, 0.0, 1.57, 24.0], atol=1e-6)
+    assert sample.age_s == pytest.approx(0.5)
+    own.observe_time(1500)
+    assert own.offer(position(1500, x=20.0))
+    assert own.sample(1.5).age_s == pytest.approx(0.3)  # now the attitude is the oldest
+
+
+def test_an_autopilot_reboot_resets_the_clock_and_drops_the_state():
+    own = OwnState()
+    own.observe_time(100_000)
+    for msg in (attitude(100_000), position(100_000), vfr_hud()):
+        assert own.offer(msg)
+    assert own.observe_time(98_500) is False, "a late message is not a reboot"
+    assert own.sample(100.0) is not None
+    assert own.observe_time(200) is True
+    assert own.clock_resets == 1
+    assert own.latest_vehicle_time_s == pytest.approx(0.2)
+    assert own.sample(0.2) is None, "state from before the reboot must not be used"
+
+
+def test_the_core_drops_traffic_when_the_autopilot_reboots():
+    core = ready_core(t_ms=60_000)
+    assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)) == []
+    assert len(core.traffic) == 1
+    core.handle(state(100)[0])  # time_boot_ms went from 60 s back to 0.1 s
+    assert core.own.clock_resets == 1
+    assert len(core.traffic) == 0
+
+
+# --------------------------------------------------------------------------------------
+# Thrust map through the wire
+
+
+@pytest.mark.parametrize(
+    "thrust_map",
+    [ThrustMap(0.45, -3.0, 3.0), ThrustMap(0.5, -10.0, 10.0), ThrustMap(0.3, -4.0, 6.0)],
+    ids=["small-uav", "reference", "asymmetric"],
+)
+def test_the_thrust_map_round_trips_through_the_float32_thrust_field(thrust_map):
+    lo, hi = thrust_map.accel_at_zero_mps2, thrust_map.accel_at_full_mps2
+    for accel in [*np.linspace(lo, hi, 41), 0.0, 1e-4, -1e-4]:
+        thrust = thrust_map.thrust_from_accel(accel)
+        msg = ENCODER.set_attitude_target_encode(
+            40, 1, 1, 128, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, thrust
+        )
+        received = over_the_wire(msg, component_id=191).thrust
+        assert received == np.float32(thrust)
+        back = thrust_map.accel_from_thrust(received)
+        assert back == pytest.approx(accel, abs=1e-6 * (hi - lo)), f"A_T {accel} came back {back}"
+
+
+def test_the_daemons_command_is_what_the_autopilot_flies():
+    """RTACore's SET_ATTITUDE_TARGET, across the wire, read by the autopilot's OffboardGate."""
+    mission = load_mission(CONFIGS / "uav-oncoming-25.yaml")
+    core = ready_core()
+    ids = mission.mavlink
+    thrust = mission.vehicle.thrust
+    gate = OffboardGate(
+        ids.system_id,
+        ids.autopilot_component_id,
+        ids.rta_component_id,
+        mission.sim.offboard_timeout_s,
+        ThrustMap(thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2),
+    )
+    for t_ms, u_des in ((1000, [1.2, 0.1, -0.05]), (1020, [-2.5, -0.3, 0.2]), (1040, [0, 0, 0])):
+        replies = core.handle(setpoint(t_ms, u_des))
+        (command,) = [m for m in replies if m.get_type() == "SET_ATTITUDE_TARGET"]
+        assert gate.offer(over_the_wire(command, component_id=191), t_ms / 1000.0)
+        np.testing.assert_allclose(
+            gate.command(t_ms / 1000.0), core.last_answer.result.u, atol=1e-5
+        )
+
+
+# --------------------------------------------------------------------------------------
+# The core holds instead of answering
+
+MISSION_PATH = CONFIGS / "uav-oncoming-25.yaml"
+THRUST_MAP = ThrustMap(0.45, -3.0, 3.0)
+
+
+def state(t_ms):
+    """The autopilot's state telemetry for the initial state of the mission, parsed back."""
+    x = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0])
+    return [
+        over_the_wire(m)
+        for m in telemetry.state_messages(ENCODER, t_ms, x, np.zeros(3), 0.45, ORIGIN)
+    ]
+
+
+def setpoint(t_ms, u_des=(0.0, 0.0, 0.0), component_id=1, system_id=1):
+    x = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0])
+    msg = telemetry.attitude_target(ENCODER, t_ms, x, np.asarray(u_des), 0.0, THRUST_MAP)
+    return over_the_wire(msg, system_id=system_id, component_id=component_id)
+
+
+def origin_messages():
+    return [over_the_wire(m) for m in telemetry.origin_messages(ENCODER, ORIGIN, 0)]
+
+
+def ready_core(t_ms=1000):
+    """A core that knows the origin and has fresh state at ``t_ms``."""
+    core = RTACore(load_mission(MISSION_PATH))
+    for msg in [*origin_messages(), *state(t_ms)]:
+        assert core.handle(msg) == []
+    return core
+
+
+def kinds(messages):
+    return [m.get_type() for m in messages]
+
+
+def test_the_core_answers_a_fresh_setpoint_with_its_time():
+    core = ready_core()
+    replies = core.handle(setpoint(1000))
+    assert "SET_ATTITUDE_TARGET" in kinds(replies)
+    (command,) = [m for m in replies if m.get_type() == "SET_ATTITUDE_TARGET"]
+    assert command.time_boot_ms == 1000
+    assert (command.target_system, command.target_component) == (1, 1)
+    assert command.type_mask == 128
+    assert core.counters["setpoints_answered"] == 1
+
+
+def test_the_core_holds_before_the_origin_is_known():
+    core = RTACore(load_mission(MISSION_PATH))
+    for msg in state(1000):
+        assert core.handle(msg) == []
+    first = core.handle(setpoint(1000))
+    assert kinds(first) == ["STATUSTEXT"], "one report, no setpoint"
+    assert first[0].severity == mavlink2.MAV_SEVERITY_CRITICAL
+    assert "origin" in first[0].text
+    for t_ms in (1020, 1040, 1060):
+        assert core.handle(setpoint(t_ms)) == [], "the episode is reported once"
+    assert core.counters["held_no_origin"] == 4
+    assert core.counters["setpoints_answered"] == 0
+    for msg in origin_messages():
+        core.handle(msg)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1080)))
+
+
+def test_the_core_holds_when_the_setpoint_is_far_ahead_of_the_state():
+    core = ready_core(t_ms=1000)
+    stale_after_ms = round(core.stale_after_s * 1000)
+    assert stale_after_ms == 500
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1000 + stale_after_ms - 20)))
+
+    first = core.handle(setpoint(1000 + stale_after_ms + 20))
+    assert kinds(first) == ["STATUSTEXT"], "a stale state gets a report and no setpoint"
+    assert "holding" in first[0].text and "old" in first[0].text
+    assert core.handle(setpoint(1000 + stale_after_ms + 40)) == []
+    assert core.handle(setpoint(1000 + stale_after_ms + 60)) == []
+    assert core.counters["held_stale_state"] == 3
+
+    for msg in state(1600):  # fresh telemetry again: answers again
+        core.handle(msg)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1600)))
+    second = core.handle(setpoint(2200))  # a new episode is reported again
+    assert kinds(second) == ["STATUSTEXT"]
+    assert core.counters["held_stale_state"] == 4
+    assert core.counters["setpoints_answered"] == 2
+
+
+def test_the_core_holds_when_part_of_the_state_is_stale():
+    core = ready_core(t_ms=1000)
+    core.handle(state(1600)[0])  # only ATTITUDE is fresh; the position is 0.6 s old
+    assert kinds(core.handle(setpoint(1600))) == ["STATUSTEXT"]
+    assert core.counters["held_stale_state"] == 1
+
+
+@pytest.mark.parametrize(("system_id", "component_id"), [(1, 190), (1, 191), (2, 1)])
+def test_the_core_ignores_a_setpoint_from_a_wrong_source(system_id, component_id):
+    core = ready_core()
+    spoofed = setpoint(1000, [3.0, 1.0, 0.3], system_id=system_id, component_id=component_id)
+    assert core.handle(spoofed) == [], "no reply, not even a report, to a spoofed setpoint"
+    assert core.counters["spoofed_source"] == 1
+    assert core.counters["setpoints_answered"] == 0
+    assert core.last_answer is None
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1000)))  # the real one is answered
