@@ -80,13 +80,24 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
         mission,
         Path(args.result) if args.result else None,
         Path(args.plot) if args.plot else None,
-        lockstep=not args.realtime,
+        lockstep=_loopback_lockstep(args, mission),
         speed=args.speed,
         log_dir=Path(args.log_dir) if args.log_dir else None,
     )
     json.dump(_summary(result), sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
+
+
+def _loopback_lockstep(args: argparse.Namespace, mission: Mission) -> bool:
+    """Lockstep unless told otherwise: by ``--realtime``/``--speed`` or ``sim.lockstep: false``."""
+    if args.lockstep and (args.realtime or args.speed is not None):
+        raise ConfigError("--lockstep cannot be combined with --realtime or --speed")
+    if args.lockstep:
+        return True
+    if args.realtime or args.speed is not None:
+        return False
+    return mission.sim.lockstep
 
 
 def _summary(result: dict) -> dict:
@@ -136,8 +147,10 @@ def _parser() -> argparse.ArgumentParser:
     loop.add_argument("--filter", choices=FILTER_NAMES, help="overrides rta.filter")
     loop.add_argument("--result", help="write the autopilot's result JSON here")
     loop.add_argument("--plot", help="write a figure of the flight here (needs matplotlib)")
-    loop.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
-    loop.add_argument("--speed", type=float, help="real-time factor with --realtime")
+    pacing = loop.add_argument_group("pacing (default: sim.lockstep of the mission file)")
+    pacing.add_argument("--lockstep", action="store_true", help="lockstep, whatever the file says")
+    pacing.add_argument("--realtime", action="store_true", help="real time instead of lockstep")
+    pacing.add_argument("--speed", type=float, help="real-time factor (implies --realtime)")
     loop.add_argument("--log-dir", help="keep both processes' logs here")
     loop.set_defaults(run=_cmd_loopback)
     return parser

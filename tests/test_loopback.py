@@ -90,3 +90,25 @@ def test_real_time_loopback(tmp_path):
     for line in logs[0].read_text().splitlines():
         record = json.loads(line)
         assert {"t_s", "active", "u_des", "u", "solve_time_us", "infeasible"} <= set(record)
+
+
+def test_loopback_pacing_follows_the_mission_unless_told(tmp_path):
+    """``sim.lockstep: false`` in the file means real time; the options override it."""
+    from rta.cli import _loopback_lockstep, _parser
+
+    mission = load_mission(CONFIGS / "uav-static-25.yaml")
+    realtime_mission = mission.model_copy(
+        update={"sim": mission.sim.model_copy(update={"lockstep": False})}
+    )
+
+    def pacing(*options, m=mission):
+        args = _parser().parse_args(["loopback", "--config", "x.yaml", *options])
+        return _loopback_lockstep(args, m)
+
+    assert pacing() is True
+    assert pacing(m=realtime_mission) is False
+    assert pacing("--lockstep", m=realtime_mission) is True
+    assert pacing("--realtime") is False
+    assert pacing("--speed", "4") is False
+    config = str(CONFIGS / "uav-static-25.yaml")
+    assert main(["loopback", "--config", config, "--lockstep", "--realtime"]) == 2

@@ -81,13 +81,10 @@ class _SizedSolver:
             self.fresh = False
         else:
             H = None
-            if not np.array_equal(problem.H, self.H):
+            if not (problem.H == self.H).all():
                 self.H = H = np.asfortranarray(problem.H)
             z_min = z_max = None
-            if not (
-                np.array_equal(problem.z_min, self.z_min)
-                and np.array_equal(problem.z_max, self.z_max)
-            ):
+            if not ((problem.z_min == self.z_min).all() and (problem.z_max == self.z_max).all()):
                 self.z_min, self.z_max = z_min, z_max = problem.z_min.copy(), problem.z_max.copy()
             self.solver.update(
                 P=H,

@@ -164,13 +164,13 @@ def build_qp_from_block(
     """:func:`build_qp` on rows already stacked as a :class:`RowBlock`."""
     m = len(block)
     n = 3 + m
-    box = float(np.linalg.norm(u_max - u_min))
+    box = math.dist(u_max, u_min)
     b = -(block.Lf + gamma * block.h)
-    scale = np.sqrt(np.einsum("ij,ij->i", block.Lg, block.Lg))
+    scale = np.sqrt((block.Lg * block.Lg).sum(axis=1))
     np.maximum(scale, np.abs(b) * (1.0 / box), out=scale)
     np.maximum(scale, _TINY_SCALE, out=scale)
     H = np.zeros((n, n))
-    H.flat[:: n + 1] = np.concatenate((2.0 * weights, 2.0 * slack_weight * block.priority))
+    H.flat[:: n + 1] = [*(2.0 * weights), *(2.0 * slack_weight * block.priority)]
     G = np.zeros((m, n))
     G[:, 0:3] = block.Lg / scale[:, None]
     G[:, 3:].flat[:: m + 1] = 1.0

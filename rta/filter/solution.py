@@ -47,13 +47,12 @@ def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
     if z.shape != (3 + m,) or not np.isfinite(z).all():
         return None
     lo, hi = problem.z_min[:3], problem.z_max[:3]
-    tol = BOUND_TOL * np.maximum(hi - lo, 1.0)
     u = z[:3]
-    if (u < lo - tol).any() or (u > hi + tol).any():
+    clipped = np.clip(u, lo, hi)
+    if (np.abs(u - clipped) > BOUND_TOL * np.maximum(hi - lo, 1.0)).any():
         return None
-    u = np.clip(u, lo, hi)
     slack = np.maximum(z[3:], 0.0)
-    if m and (problem.G[:, :3] @ u + slack - problem.lower).min() < -ROW_TOL:
+    if m and (problem.G[:, :3] @ clipped + slack - problem.lower).min() < -ROW_TOL:
         return None
     infeasible = bool(m and slack.max() > SLACK_TOL)
-    return CheckedSolution(u=u, slack=slack * problem.scale, infeasible=infeasible)
+    return CheckedSolution(u=clipped, slack=slack * problem.scale, infeasible=infeasible)
