@@ -5,6 +5,7 @@ into exit codes: 0 success, 1 the run itself failed, 2 bad usage or configuratio
 """
 
 import argparse
+import gc
 import json
 import logging
 import sys
@@ -68,6 +69,10 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     )
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: daemon.request_stop())
+    # everything built so far lives as long as the process: keep it out of the
+    # collector's scans, so a full collection cannot stall a setpoint for tens of ms
+    gc.collect()
+    gc.freeze()
     daemon.run()
     return 0
 
