@@ -22,11 +22,22 @@ from mavio.ratelimit import RateLimitedLog
 from mavio.transport import Chunk, Transport
 from mavio.url import EndpointUrl
 
-__all__ = ["MAX_PEERS", "MAX_DATAGRAMS_PER_READ", "PeerTable", "UdpSocket"]
+__all__ = [
+    "MAX_PEERS",
+    "MAX_DATAGRAMS_PER_READ",
+    "RECEIVE_BUFFER_BYTES",
+    "PeerTable",
+    "UdpSocket",
+]
 
 MAX_PEERS = 32
 #: A flood cannot keep one read going for ever; what is left waits for the next poll.
 MAX_DATAGRAMS_PER_READ = 4096
+#: Receive buffer asked of the kernel (it caps the request at ``net.core.rmem_max``).
+#: The usual default (208 KiB) holds only about 300 small datagrams: one burst of
+#: ADS-B reports from a few hundred aircraft overflowed it and the step's setpoint
+#: was lost with them.
+RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 _MAX_DATAGRAM = 65535
 
 Address = tuple[str, int]
@@ -125,6 +136,7 @@ class UdpSocket(Transport):
         bind_to: Address = (url.host, url.port)
         try:
             self._sock.setblocking(False)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             if url.kind == "udpin":
                 bind_to = _resolve(url)
             else:

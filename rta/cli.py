@@ -33,7 +33,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from sim_autopilot.metrics import write_result
 
     mission = _mission(args)
-    run = simulate(mission, keep_steps=bool(args.plot))
+    run = simulate(mission, keep_steps=bool(args.plot), keep_trace=bool(args.plot))
     if args.result:
         write_result(run.result, args.result)
         log.info("result written to %s", args.result)
@@ -79,8 +79,10 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
 
 def _cmd_loopback(args: argparse.Namespace) -> int:
     from rta.loopback import loopback_command
+    from sim_autopilot.cli import signing_key_for
 
     mission = _mission(args)
+    signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
     result = loopback_command(
         mission,
         Path(args.result) if args.result else None,

@@ -127,16 +127,30 @@ def run_loopback(
                 code = autopilot.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired as exc:
                 _stop(autopilot)
-                raise LoopbackError(f"the flight did not end within {timeout_s:.0f} s") from exc
+                raise LoopbackError(
+                    f"the flight did not end within {timeout_s:.0f} s"
+                    + _tail(log_dir / "autopilot.log")
+                ) from exc
             if code != 0 or not result_path.exists():
                 raise LoopbackError(
-                    f"sim-autopilot exited with code {code}; see {log_dir}/autopilot.log"
+                    f"sim-autopilot exited with code {code}" + _tail(log_dir / "autopilot.log")
                 )
         finally:
             daemon_code = _stop(daemon)
     if daemon_code not in (0, -signal.SIGTERM):
-        raise LoopbackError(f"rta daemon exited with code {daemon_code}; see {log_dir}/daemon.log")
+        raise LoopbackError(
+            f"rta daemon exited with code {daemon_code}" + _tail(log_dir / "daemon.log")
+        )
     return LoopbackRun(json.loads(result_path.read_text()), trace_path, log_dir)
+
+
+def _tail(path: Path, lines: int = 12) -> str:
+    """The end of a child's log, for an error message (the log folder may be temporary)."""
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace").splitlines()[-lines:]
+    except OSError:
+        return ""
+    return f"; last lines of {path.name}:\n  " + "\n  ".join(text) if text else ""
 
 
 def _stop(process: subprocess.Popen) -> int:

@@ -16,8 +16,8 @@ One control step at simulated time ``t_k`` (every ``1 / sim.telemetry_hz``):
 
 The deadline (DESIGN.md section 6): in real time, the wall-clock instant of
 ``t_{k+1}`` (divided by ``--speed``); when the autopilot has fallen behind that
-schedule, it still gives the RTA :data:`MIN_ANSWER_WINDOW_S` and moves on as soon as
-the answer arrives, so its own lateness is not counted as the RTA's miss. In
+schedule, it still gives a live RTA :data:`MIN_ANSWER_WINDOW_S` and moves on as soon
+as the answer arrives, so its own lateness is not counted as the RTA's miss. In
 lockstep, the step ends as soon as the RTA's answer to this ATTITUDE_TARGET
 arrives, or after ``sim.lockstep_timeout_s`` (a missed step). After a miss the wait
 is cut to :data:`RETRY_WAIT_S` until an answer is on time again, and while no
@@ -39,6 +39,7 @@ from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
 from fixedwing.thrust import ThrustMap
 from mavio import MavEndpoint
+from mavio.ratelimit import RateLimitedLog
 from sim_autopilot import telemetry
 from sim_autopilot.controller import NominalCommand
 from sim_autopilot.flight import Flight
@@ -107,7 +108,7 @@ class MockAutopilot:
     def __init__(self, mission: Mission, options: AutopilotOptions) -> None:
         self.mission = mission
         self.options = options
-        self.flight = Flight(mission)
+        self.flight = Flight(mission, keep_trace=options.trace_path is not None)
         ids = mission.mavlink
         self.origin = GeodeticOrigin(
             mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m
@@ -130,6 +131,7 @@ class MockAutopilot:
             signing_key=options.signing_key,
         )
         self.rta_infeasible_steps = 0
+        self._rejections = RateLimitedLog(log)
         self._stop = False
         self._last_rta_heard = -math.inf
         self._on_time = True
@@ -205,10 +207,11 @@ class MockAutopilot:
             next_t = (self._step + 1) * flight.period_steps * flight.dt_s
             scheduled = wall_start + next_t / self.options.speed
             earliest = time.monotonic() + MIN_ANSWER_WINDOW_S
-            # behind its own clock, the autopilot still gives the RTA a short window and
+            # behind its own clock, the autopilot still gives a live RTA a short window and
             # moves on as soon as the answer is in; on schedule it keeps the schedule
+            late = earliest > scheduled and self._rta_alive()
             answered = self._read_until(
-                max(scheduled, earliest), answer_ms=t_ms, stop_at_answer=earliest > scheduled
+                earliest if late else scheduled, answer_ms=t_ms, stop_at_answer=late
             )
         if not answered and self.gate.accepted:
             flight.recorder.rta_missed_steps += 1
@@ -226,8 +229,11 @@ class MockAutopilot:
         self._applied = flight.fly(nominal.u if command is None else command, nominal)
         self._step += 1
 
+    def _rta_alive(self) -> bool:
+        return time.monotonic() - self._last_rta_heard <= RTA_SILENCE_S
+
     def _lockstep_wait(self) -> float:
-        if time.monotonic() - self._last_rta_heard > RTA_SILENCE_S:
+        if not self._rta_alive():
             return 0.0
         if self._on_time:
             return self.mission.sim.lockstep_timeout_s
@@ -268,7 +274,18 @@ class MockAutopilot:
         if self.gate.is_rta(msg):
             self._last_rta_heard = time.monotonic()
         if kind == "SET_ATTITUDE_TARGET":
-            return self.gate.offer(msg, self.flight.t_s) and msg.time_boot_ms == answer_ms
+            if self.gate.offer(msg, self.flight.t_s):
+                return msg.time_boot_ms == answer_ms
+            reason = self.gate.last_rejection
+            self._rejections.warning(
+                reason,
+                "SET_ATTITUDE_TARGET from %d/%d refused: %s (%d so far)",
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                reason,
+                self.gate.rejected[reason],
+            )
+            return False
         if kind == "COMMAND_LONG":
             self._command(msg)
         elif kind == "NAMED_VALUE_INT" and self.gate.is_rta(msg):

@@ -26,9 +26,13 @@ class Flight:
     ----------
     mission : Mission
         The mission file.
+    keep_trace : bool
+        Record the flight at every setpoint for :meth:`trace` (plots, analysis).
+        Off, memory stays flat however long the flight: with hundreds of traffic
+        aircraft the trace grows by megabytes a minute.
     """
 
-    def __init__(self, mission: Mission) -> None:
+    def __init__(self, mission: Mission, keep_trace: bool = True) -> None:
         self.mission = mission
         self.dt_s = mission.sim.dt_s
         self.period_steps = mission.sim.control_period_steps
@@ -46,6 +50,7 @@ class Flight:
             self.plant.u_max - self.plant.u_min,
         )
         self.step_index = 0
+        self.keep_trace = keep_trace
         self._trace: dict[str, list] = {k: [] for k in ("t_s", "x", "u", "u_des", "traffic_ned_m")}
 
     @property
@@ -82,7 +87,8 @@ class Flight:
         desired = self.plant.limit(nominal.u)
         steps = min(self.period_steps, self.total_steps - self.step_index)
         self.recorder.setpoint(self.t_s, steps * self.dt_s, applied, desired)
-        self._record_trace(applied, desired)
+        if self.keep_trace:
+            self._record_trace(applied, desired)
         for _ in range(steps):
             self.plant.step(applied, self.dt_s)
             self.step_index += 1
@@ -105,7 +111,10 @@ class Flight:
         self._trace["traffic_ned_m"].append(self.world.traffic_state(self.t_s)[1])
 
     def trace(self) -> dict[str, np.ndarray]:
-        """The flight at every setpoint: times, states, inputs, traffic positions."""
+        """The flight at every setpoint: times, states, inputs, traffic positions.
+
+        Empty unless the flight was made with ``keep_trace=True``.
+        """
         n_traffic = len(self.world.traffic)
         samples = len(self._trace["t_s"])
         return {

@@ -65,6 +65,7 @@ class OffboardGate:
         self.timeout_s = timeout_s
         self.thrust_map = thrust_map
         self.rejected: Counter[str] = Counter()
+        self.last_rejection: str | None = None
         self.accepted = 0
         self.failsafe_events = 0
         self.offboard = False
@@ -82,6 +83,7 @@ class OffboardGate:
     def offer(self, msg: mavlink2.MAVLink_message, now_s: float) -> bool:
         """Consider one SET_ATTITUDE_TARGET received at simulated time ``now_s``."""
         reason = self._rejection(msg, now_s)
+        self.last_rejection = reason
         if reason is not None:
             self.rejected[reason] += 1
             return False

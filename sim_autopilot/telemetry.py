@@ -225,7 +225,9 @@ def step_messages(
     """Everything the autopilot sends at one control step, in order.
 
     State telemetry first (so a receiver knows the step's time), then the ADS-B
-    reports due at this step (traffic at the same instant), then ATTITUDE_TARGET,
+    reports due at this step (traffic at the same instant; aircraft ``k`` reports
+    when ``(step + k)`` is a multiple of the ADS-B period, so hundreds of aircraft
+    do not arrive in one burst), then ATTITUDE_TARGET,
     the setpoint the RTA answers. ``applied`` is the input being flown, for the
     reported rates and throttle; ``global_position`` as in :func:`state_messages`.
     """
@@ -234,13 +236,16 @@ def step_messages(
     rates = np.array([applied[1], applied[2], dubins.coordinated_yaw_rate(x)])
     thrust = thrust_map.thrust_from_accel(applied[0])
     out = state_messages(mav, t_ms, x, rates, thrust, origin, global_position)
-    if step % flight.mission.sim.adsb_period_steps == 0:
+    period = flight.mission.sim.adsb_period_steps
+    due = [k for k in range(len(flight.world.traffic)) if (step + k) % period == 0]
+    if due:
         _, positions, velocities = flight.world.traffic_state(flight.t_s)
-        for aircraft, position, velocity in zip(
-            flight.world.traffic, positions, velocities, strict=True
-        ):
+        for k in due:
+            aircraft = flight.world.traffic[k]
             out.append(
-                adsb_vehicle(mav, aircraft.icao, aircraft.callsign, position, velocity, origin)
+                adsb_vehicle(
+                    mav, aircraft.icao, aircraft.callsign, positions[k], velocities[k], origin
+                )
             )
     limited = flight.plant.limit(nominal.u)
     out.append(attitude_target(mav, t_ms, x, limited, nominal.yaw_rate_radps, thrust_map))

@@ -59,24 +59,23 @@ class World:
         self.radii_m = np.array(
             [a.radius_m for a in self.traffic] + [o.radius_m for o in self.obstacles]
         )
-
+        self._icao = np.array([a.icao for a in self.traffic], dtype=np.int64)
+        self._position0 = np.array([a.position0_ned_m for a in self.traffic]).reshape(-1, 3)
+        self._velocity = np.array([a.velocity_ned_mps for a in self.traffic]).reshape(-1, 3)
+        self._traffic_radii = np.array([a.radius_m for a in self.traffic])
+        for shared in (self._icao, self._velocity):
+            shared.flags.writeable = False  # handed out by traffic_state
     def traffic_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ICAO addresses (N,), positions (N, 3) and velocities (N, 3) at ``t_s``."""
-        icao = np.array([a.icao for a in self.traffic], dtype=np.int64)
-        if not self.traffic:
-            return icao, np.zeros((0, 3)), np.zeros((0, 3))
-        positions = np.array([a.position_at(t_s) for a in self.traffic])
-        velocities = np.array([a.velocity_ned_mps for a in self.traffic])
-        return icao, positions, velocities
+        return self._icao, self._position0 + t_s * self._velocity, self._velocity
 
     def clearances_m(self, t_s: float, position_ned_m: np.ndarray) -> np.ndarray:
         """Distance from the own aircraft's sphere to each object's surface (m).
 
         Negative means overlap: a collision. Order: traffic, then obstacles.
         """
-        values = []
-        for a in self.traffic:
-            values.append(np.linalg.norm(a.position_at(t_s) - position_ned_m) - a.radius_m)
+        offsets = self._position0 + t_s * self._velocity - position_ned_m
+        values = list(np.sqrt((offsets * offsets).sum(axis=1)) - self._traffic_radii)
         for o in self.obstacles:
             if o.kind == "sphere":
                 distance = np.linalg.norm(np.asarray(o.center_ned_m) - position_ned_m)

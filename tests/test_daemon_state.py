@@ -6,6 +6,7 @@ the daemon's parts see the integers and float32 values a socket would give them.
 """
 
 import math
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from fixedwing.thrust import ThrustMap
 from rta.daemon.core import RTACore
-from rta.daemon.own_state import OwnState
+from rta.daemon.own_state import CLOCK_JUMP_SILENCE_S, OwnState
 from rta.daemon.traffic import TrafficTable
 from sim_autopilot import telemetry
 from sim_autopilot.offboard import OffboardGate
@@ -333,23 +334,32 @@ def test_the_sample_is_as_old_as_its_oldest_part():
 
 
 def test_an_autopilot_reboot_resets_the_clock_and_drops_the_state():
-    own = OwnState()
+    """A reboot is believed after CLOCK_JUMP_CONFIRMATIONS messages on the new clock and
+    CLOCK_JUMP_SILENCE_S without the old one; a single old-stamped message is refused."""
+    wall_s = [0.0]
+    own = OwnState(clock=lambda: wall_s[0])
     own.observe_time(100_000)
     for msg in (attitude(100_000), position(100_000), vfr_hud()):
         assert own.offer(msg)
     assert own.observe_time(98_500) is False, "a late message is not a reboot"
     assert own.sample(100.0) is not None
-    assert own.observe_time(200) is True
+    assert own.observe_time(200) is False, "one message on a new clock is not yet a reboot"
+    assert own.sample(100.0) is not None
+    wall_s[0] += CLOCK_JUMP_SILENCE_S
+    assert own.observe_time(220) is False
+    assert own.observe_time(240) is True
     assert own.clock_resets == 1
-    assert own.latest_vehicle_time_s == pytest.approx(0.2)
-    assert own.sample(0.2) is None, "state from before the reboot must not be used"
+    assert own.latest_vehicle_time_s == pytest.approx(0.24)
+    assert own.sample(0.24) is None, "state from before the reboot must not be used"
 
 
 def test_the_core_drops_traffic_when_the_autopilot_reboots():
     core = ready_core(t_ms=60_000)
     assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)) == []
     assert len(core.traffic) == 1
-    core.handle(state(100)[0])  # time_boot_ms went from 60 s back to 0.1 s
+    time.sleep(CLOCK_JUMP_SILENCE_S)
+    for msg in state(100)[:3]:  # time_boot_ms went from 60 s back to 0.1 s, three times
+        core.handle(msg)
     assert core.own.clock_resets == 1
     assert len(core.traffic) == 0
 

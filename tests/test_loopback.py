@@ -112,3 +112,18 @@ def test_loopback_pacing_follows_the_mission_unless_told(tmp_path):
     assert pacing("--speed", "4") is False
     config = str(CONFIGS / "uav-static-25.yaml")
     assert main(["loopback", "--config", config, "--lockstep", "--realtime"]) == 2
+
+
+def test_loopback_refuses_a_bad_signing_key_before_starting(tmp_path, caplog):
+    key = tmp_path / "bad.key"
+    key.write_bytes(b"x" * 31)
+    key.chmod(0o600)
+    mission = load_mission(CONFIGS / "uav-static-25.yaml")
+    mission = mission.model_copy(
+        update={"mavlink": mission.mavlink.model_copy(update={"signing_key_file": str(key)})}
+    )
+    from rta.loopback import write_mission
+
+    config = write_mission(mission, tmp_path / "m.yaml")
+    assert main(["loopback", "--config", str(config)]) == 2
+    assert "bad.key" in caplog.text and "32" in caplog.text

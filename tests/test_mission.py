@@ -6,14 +6,16 @@ expected and found, as DESIGN.md section 7 asks.
 
 import copy
 import re
+import types
 import typing
 from pathlib import Path
 
 import pytest
 import yaml
+from pydantic import BaseModel
 
 from fixedwing.errors import ConfigError
-from fixedwing.mission import FILTER_NAMES, RTA, load_mission, parse_mission
+from fixedwing.mission import FILTER_NAMES, RTA, Mission, load_mission, parse_mission
 
 TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent
@@ -1209,3 +1211,187 @@ def test_internal_names_are_not_keys_of_the_file(section, key, tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match=rf"unknown key '{key}'"):
         load_mission(path)
+
+
+# --------------------------------------------------------------------------------------
+# Every key of the schema, generated: an unknown key in every section, a wrong type
+# for every key, each bound of every bounded key crossed, every required key left out.
+# The hand-written tables above check the wording case by case; these make sure that
+# no key (one added later included) goes without a case. Lists of sections take their
+# cases on the reference's items (obstacles[0] is the sphere, obstacles[1] the cylinder).
+
+_OBSTACLE_ITEM = {"sphere": "obstacles[0]", "cylinder": "obstacles[1]"}
+
+
+def _unwrap(annotation: typing.Any) -> typing.Any:
+    while typing.get_origin(annotation) is typing.Annotated:
+        annotation = typing.get_args(annotation)[0]
+    return annotation
+
+
+def _item_constraints(annotation: typing.Any) -> list:
+    """Bounds carried inside an ``Annotated`` item type (``Positive`` and the like)."""
+    found = []
+    while typing.get_origin(annotation) is typing.Annotated:
+        annotation, *metadata = typing.get_args(annotation)
+        for meta in metadata:
+            found.extend(getattr(meta, "metadata", None) or [meta])
+    return found
+
+
+def _is_model(annotation: typing.Any) -> bool:
+    return isinstance(annotation, type) and issubclass(annotation, BaseModel)
+
+
+def _schema_fields() -> list[tuple[str, typing.Any]]:
+    """(key path on the reference document, pydantic field) of every key of the schema."""
+    fields = []
+
+    def walk(model: type, prefix: str) -> None:
+        for name, info in model.model_fields.items():
+            path = f"{prefix}.{info.alias or name}" if prefix else info.alias or name
+            fields.append((path, info))
+            annotation = _unwrap(info.annotation)
+            if _is_model(annotation):
+                walk(annotation, path)
+            elif typing.get_origin(annotation) is list:
+                item = _unwrap(typing.get_args(annotation)[0])
+                if _is_model(item):
+                    walk(item, f"{path}[0]")
+                elif typing.get_origin(item) in (typing.Union, types.UnionType):
+                    for member in typing.get_args(item):
+                        member = _unwrap(member)
+                        tag = typing.get_args(member.model_fields["kind"].annotation)[0]
+                        walk(member, _OBSTACLE_ITEM[tag])
+
+    walk(Mission, "")
+    return fields
+
+
+def _sections() -> list[str]:
+    """Key paths of every mapping in the file ("" for the top level)."""
+    out = [""]
+    for path, info in _schema_fields():
+        annotation = _unwrap(info.annotation)
+        if _is_model(annotation):
+            out.append(path)
+        elif typing.get_origin(annotation) is list and path in ("traffic", "obstacles"):
+            out += [f"{path}[0]"] + (["obstacles[1]"] if path == "obstacles" else [])
+    return out
+
+
+def _reference_value(path: str, info) -> typing.Any:
+    node: typing.Any = yaml.safe_load(REFERENCE_TEXT)
+    for key in _keys(path):
+        try:
+            node = node[key]
+        except (KeyError, IndexError):
+            return info.get_default(call_default_factory=True)
+    return node
+
+
+def _wrong_type(path: str, info) -> list:
+    annotation = _unwrap(info.annotation)
+    origin = typing.get_origin(annotation)
+    if _is_model(annotation):
+        value, detail = 5, "expected a mapping of keys"
+    elif annotation is bool:
+        value, detail = "sometimes", "expected true or false"
+    elif annotation is int:
+        value, detail = "fast", "expected an integer, found the text 'fast'"
+    elif annotation is float:
+        value, detail = "fast", "expected a number, found the text 'fast'"
+    elif origin is typing.Literal:
+        value, detail = 5, "expected"
+    elif origin is tuple:
+        value, detail = 5, rf"expected a list of {len(typing.get_args(annotation))} values"
+    elif origin is list:
+        value, detail = 5, "expected a list"
+    else:  # text, or text or null
+        assert str in (annotation, *typing.get_args(annotation)), (path, annotation)
+        value, detail = [1, 2], "valid string"
+    return [case(f"gen-type-{path}", put(path, value), path, detail)]
+
+
+def _crossing(bound) -> tuple[typing.Any, str]:
+    """A value just past one bound, and the words the message uses for it."""
+    for attr, word, past in (("gt", ">", 0), ("ge", ">=", -1), ("lt", "<", 0), ("le", "<=", 1)):
+        limit = getattr(bound, attr, None)
+        if limit is not None:
+            return limit + past, f"expected a value {word} {re.escape(str(limit))}"
+    raise AssertionError(f"not a numeric bound: {bound!r}")
+
+
+def _out_of_range(path: str, info) -> list:
+    cases = []
+    annotation = _unwrap(info.annotation)
+    reference = _reference_value(path, info)
+    for meta in info.metadata:
+        kind = type(meta).__name__
+        if kind in ("Gt", "Ge", "Lt", "Le"):
+            value, detail = _crossing(meta)
+            cases.append(case(f"gen-range-{path}-{kind.lower()}", put(path, value), path, detail))
+        elif kind == "MinLen":
+            short = reference[: meta.min_length - 1]
+            detail = "expected (text of )?at least"
+            cases.append(case(f"gen-range-{path}-minlen", put(path, short), path, detail))
+        elif kind == "MaxLen":
+            long = "A" * (meta.max_length + 1)
+            cases.append(case(f"gen-range-{path}-maxlen", put(path, long), path, "at most"))
+        elif getattr(meta, "pattern", None):
+            cases.append(case(f"gen-range-{path}-pattern", put(path, "A-B"), path, "matching"))
+        elif kind == "AfterValidator":  # an interval: [min, max] with min < max
+            swapped = list(reversed(reference))
+            cases.append(case(f"gen-range-{path}-order", put(path, swapped), path, "min < max"))
+    if typing.get_origin(annotation) is tuple:
+        for i, item in enumerate(typing.get_args(annotation)):
+            for bound in _item_constraints(item):
+                if type(bound).__name__ in ("Gt", "Ge", "Lt", "Le"):
+                    value, detail = _crossing(bound)
+                    crossed = list(reference)
+                    crossed[i] = value
+                    item_path = f"{path}[{i}]"
+                    cases.append(
+                        case(f"gen-range-{item_path}", put(path, crossed), item_path, detail)
+                    )
+    return cases
+
+
+def _missing(path: str, info) -> list:
+    if not info.is_required() or path == "name":  # the name defaults to the file's
+        return []
+    return [case(f"gen-missing-{path}", drop(path), path, "required key is missing")]
+
+
+GENERATED = [
+    *[
+        case(f"gen-unknown-{s or 'top'}", add_key(s, "no_such_key", 1) if s else put("x", 1),
+             f"{s}.no_such_key" if s else "x", r"unknown key '(no_such_key|x)'")
+        for s in _sections()
+    ],
+    *[c for path, info in _schema_fields() for c in _wrong_type(path, info)],
+    *[c for path, info in _schema_fields() for c in _out_of_range(path, info)],
+    *[c for path, info in _schema_fields() for c in _missing(path, info)],
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("mutation", "key", "detail"), GENERATED)
+def test_every_key_of_the_schema_is_checked(tmp_path, mutation, key, detail):
+    test_a_bad_mission_file_is_rejected_naming_the_file_and_key(tmp_path, mutation, key, detail)
+
+
+def test_the_generated_table_reaches_every_key_and_bound():
+    ids = {param.id for param in GENERATED}
+    assert len(ids) == len(GENERATED)
+    for path, info in _schema_fields():
+        assert f"gen-type-{path}" in ids, path
+        bounds = [m for m in info.metadata if type(m).__name__ in ("Gt", "Ge", "Lt", "Le")]
+        for bound in bounds:
+            assert f"gen-range-{path}-{type(bound).__name__.lower()}" in ids, (path, bound)
+        if info.is_required() and path != "name":
+            assert f"gen-missing-{path}" in ids, path
+    for section in _sections():
+        assert f"gen-unknown-{section or 'top'}" in ids
+    # every section of DESIGN.md section 7 is reached
+    assert {"origin", "sim", "vehicle", "mission", "traffic[0]", "obstacles[0]", "obstacles[1]",
+            "rta", "mavlink"} <= set(_sections())  # fmt: skip

@@ -9,6 +9,10 @@ Whom it listens to: own-state telemetry, the NED origin and ATTITUDE_TARGET only
 from the configured autopilot (system and component id); ADSB_VEHICLE from any
 component of the vehicle's system (an ADS-B receiver, or the autopilot forwarding
 one); every other sender of those messages is counted as ``spoofed_source``.
+A message from the autopilot stamped more than 2 s away from its clock is refused
+(``clock_ahead``, ``clock_behind``) until three in a row confirm the jump (see
+:mod:`rta.daemon.own_state`); a confirmed jump back is a reboot, which drops the
+state and the traffic. :meth:`RTACore.summary` is every counter by reason.
 
 For each ATTITUDE_TARGET (DESIGN.md section 6): once the NED origin is known and
 the own state is complete and no older than ``rta.stale_after_s`` on the vehicle's
@@ -20,8 +24,6 @@ count of infeasible setpoints (each setpoint time counted once) whenever it grow
 """
 
 import logging
-import math
-import time
 from collections import Counter
 
 import numpy as np
@@ -31,6 +33,7 @@ from fixedwing import dubins
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
 from fixedwing.thrust import ThrustMap
+from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
 from rta.daemon.own_state import OwnState
 from rta.daemon.setpoints import AutopilotSetpoints, DesiredSetpoint, SetpointSource
@@ -44,12 +47,13 @@ log = logging.getLogger("rta.daemon")
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
 _OWN_STATE_TYPES = frozenset({"ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD"})
+# HEARTBEAT is not here: every participant of a MAVLink network sends one (a ground
+# station, another vehicle), and counting them as spoofed drowned real spoofing.
 _AUTOPILOT_ONLY = _OWN_STATE_TYPES | {
     "ATTITUDE_TARGET",
     "GPS_GLOBAL_ORIGIN",
     "HOME_POSITION",
     "GLOBAL_POSITION_INT",
-    "HEARTBEAT",
 }
 _TYPE_MASK = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 
@@ -95,7 +99,7 @@ class RTACore:
         self.holding: str | None = None
         self._last_infeasible_ms: int | None = None
         self._intervening = False
-        self._reported: dict[str, float] = {}
+        self._rate_limited = RateLimitedLog(log, interval_s=_REPORT_PERIOD_S)
 
     def handle(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
         """Act on one received message; returns what to send in reply (often nothing)."""
@@ -116,9 +120,18 @@ class RTACore:
             )
             return []
         time_boot_ms = getattr(msg, "time_boot_ms", None)
-        if time_boot_ms is not None and self.own.observe_time(time_boot_ms):
-            log.warning("autopilot clock went back: it restarted; state and traffic dropped")
-            self.traffic.clear()
+        if time_boot_ms is not None:
+            clock = self.own.check_time(time_boot_ms)
+            if clock in ("ahead", "behind"):
+                self.count(
+                    f"clock_{clock}",
+                    f"{kind} at {time_boot_ms / 1000:.3f} s ignored: the autopilot's clock "
+                    f"is at {self.own.latest_vehicle_time_s:.3f} s",
+                )
+                return []
+            if clock == "reset":
+                log.warning("autopilot clock went back: it restarted; state and traffic dropped")
+                self.traffic.clear()
         if kind in _OWN_STATE_TYPES:
             if not self.own.offer(msg):
                 self.count("bad_own_state", f"{kind} rejected: {dict(self.own.rejected)}")
@@ -248,10 +261,23 @@ class RTACore:
         """A STATUSTEXT (cut to MAVLink's 50 bytes)."""
         return self.encoder.statustext_encode(severity, text.encode("ascii", "replace")[:50])
 
-    def count(self, reason: str, text: str) -> None:
-        """Count every event; log at most one line per reason every few seconds."""
-        self.counters[reason] += 1
-        now = time.monotonic()
-        if now - self._reported.get(reason, -math.inf) >= _REPORT_PERIOD_S:
-            self._reported[reason] = now
-            log.warning("%s (%d so far)", text, self.counters[reason])
+    def count(self, reason: str, text: str, n: int = 1) -> None:
+        """Count every event (``n`` at once); log at most one line per reason every few seconds."""
+        self.counters[reason] += n
+        self._rate_limited.warning(reason, "%s (%d so far)", text, self.counters[reason])
+
+    def summary(self) -> dict[str, int]:
+        """Every counter, with own-state and setpoint rejections by reason, and the gauges.
+
+        For the daemon's final log line. Gauges: ``tracks`` and ``tracks_peak`` (the
+        traffic table now and at its fullest), ``clock_resets`` (autopilot reboots seen)
+        and ``clock_jumps_ahead`` (confirmed jumps of the vehicle clock).
+        """
+        out = dict(self.counters)
+        out.update({f"own_{reason}": n for reason, n in self.own.rejected.items()})
+        out.update(getattr(self.source, "rejected", {}))
+        out["tracks"] = len(self.traffic)
+        out["tracks_peak"] = self.traffic.peak
+        out["clock_resets"] = self.own.clock_resets
+        out["clock_jumps_ahead"] = self.own.clock_jumps_ahead
+        return out

@@ -6,21 +6,39 @@ time (``time_boot_ms``; VFR_HUD has none and takes the latest vehicle time seen)
 is kept, so the age of every part can be judged against the setpoint it is used
 for, on the autopilot's clock: in lockstep or faster-than-real-time runs the wall
 clock says nothing about how old a sample is. Values that no aircraft can have
-(NaN, infinite, pitch beyond 90 deg, negative airspeed) are rejected and counted.
+(NaN, infinite, pitch beyond 90 deg, negative airspeed) are rejected and counted,
+and so is a sample older than the one already held (a reordered datagram).
+
+The vehicle clock believes a jump of more than 2 s, back (the autopilot rebooted)
+or ahead (telemetry coming back after a gap), only when
+:data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row agree on it *and* no message
+on the old clock has arrived for :data:`CLOCK_JUMP_SILENCE_S` of wall time (a
+rebooted autopilot, or one whose link was down, has been silent that long);
+until then those messages are refused (``"behind"``, ``"ahead"``). One message
+stamped far in the past or the future, or a burst of them (misrouted, replayed or
+forged, or another vehicle with the same ids) would otherwise wipe the state and
+the traffic as a "reboot", or move the clock so far that every genuine message
+after it looked like one. The wall clock is used only for this silence.
 """
 
 import math
+import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["OwnState", "StateSample"]
+__all__ = ["CLOCK_JUMP_CONFIRMATIONS", "CLOCK_JUMP_SILENCE_S", "OwnState", "StateSample"]
 
 _MAX_POSITION_M = 1.0e7
 _MAX_AIRSPEED_MPS = 1000.0
 _CLOCK_RESET_S = 2.0
+#: Messages in a row, each within 2 s of the one before, that make the clock jump.
+CLOCK_JUMP_CONFIRMATIONS = 3
+#: Wall time without a message on the old clock before a jump is believed (s).
+CLOCK_JUMP_SILENCE_S = 0.25
 
 
 @dataclass(frozen=True)
@@ -32,11 +50,19 @@ class StateSample:
 
 
 class OwnState:
-    """Latest own-state telemetry, with vehicle times."""
+    """Latest own-state telemetry, with vehicle times.
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    clock : callable, optional
+        Monotonic wall clock (s) for the silence before a clock jump; for tests.
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self.rejected: Counter[str] = Counter()
         self.clock_resets = 0
+        self.clock_jumps_ahead = 0
+        self._clock = clock
         self._reset()
 
     def _reset(self) -> None:
@@ -44,20 +70,52 @@ class OwnState:
         self._position: tuple[float, np.ndarray] | None = None
         self._attitude: tuple[float, np.ndarray] | None = None
         self._airspeed: tuple[float, float] | None = None
+        self._jump: tuple[float, int] | None = None
+        self._last_on_clock = -math.inf  # wall time of the last message on the clock
 
     def observe_time(self, time_boot_ms: int) -> bool:
         """Advance the vehicle clock; True when it jumped back (the autopilot rebooted).
 
-        A jump back of more than 2 s drops everything known so far.
+        The same as :meth:`check_time` for callers that only care about reboots.
+        """
+        return self.check_time(time_boot_ms) == "reset"
+
+    def check_time(self, time_boot_ms: int) -> str:
+        """Judge one message's vehicle time against the clock and advance it.
+
+        Returns
+        -------
+        str
+            ``"ok"``: the clock advanced (or the message is a little late);
+            ``"behind"``, ``"ahead"``: more than 2 s off and not yet confirmed (by
+            :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row after
+            :data:`CLOCK_JUMP_SILENCE_S` without the old clock): refuse the message;
+            ``"reset"``: a confirmed jump back, a reboot: everything known was dropped.
         """
         t = time_boot_ms / 1000.0
-        if t < self.latest_vehicle_time_s - _CLOCK_RESET_S:
+        now = self._clock()
+        latest = self.latest_vehicle_time_s
+        if not math.isfinite(latest) or abs(t - latest) <= _CLOCK_RESET_S:
+            self._jump = None
+            self._last_on_clock = now
+            self.latest_vehicle_time_s = max(latest, t)
+            return "ok"
+        seen = self._jump
+        count = seen[1] + 1 if seen is not None and abs(t - seen[0]) <= _CLOCK_RESET_S else 1
+        self._jump = (t, count)
+        if count < CLOCK_JUMP_CONFIRMATIONS or now - self._last_on_clock < CLOCK_JUMP_SILENCE_S:
+            return "behind" if t < latest else "ahead"
+        if t < latest:
             self._reset()
             self.clock_resets += 1
+            self._last_on_clock = now
             self.latest_vehicle_time_s = t
-            return True
-        self.latest_vehicle_time_s = max(self.latest_vehicle_time_s, t)
-        return False
+            return "reset"
+        self._jump = None
+        self.clock_jumps_ahead += 1
+        self._last_on_clock = now
+        self.latest_vehicle_time_s = t
+        return "ok"
 
     def offer(self, msg: mavlink2.MAVLink_message) -> bool:
         """Take an ATTITUDE, LOCAL_POSITION_NED or VFR_HUD from the autopilot."""
@@ -68,7 +126,10 @@ class OwnState:
                 return self._reject("attitude_non_finite")
             if abs(angles[0]) > math.pi + 1e-6 or abs(angles[1]) > math.pi / 2 + 1e-6:
                 return self._reject("attitude_out_of_range")
-            self._attitude = (msg.time_boot_ms / 1000.0, angles)
+            t = msg.time_boot_ms / 1000.0
+            if self._attitude is not None and t < self._attitude[0]:
+                return self._reject("out_of_order")
+            self._attitude = (t, angles)
             return True
         if kind == "LOCAL_POSITION_NED":
             position = np.array([msg.x, msg.y, msg.z], dtype=float)
@@ -76,7 +137,10 @@ class OwnState:
                 return self._reject("position_non_finite")
             if np.max(np.abs(position)) > _MAX_POSITION_M:
                 return self._reject("position_out_of_range")
-            self._position = (msg.time_boot_ms / 1000.0, position)
+            t = msg.time_boot_ms / 1000.0
+            if self._position is not None and t < self._position[0]:
+                return self._reject("out_of_order")
+            self._position = (t, position)
             return True
         if kind == "VFR_HUD":
             airspeed = float(msg.airspeed)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fixedwing.errors import ConfigError
 from fixedwing.mission import Mission
 from mavio import MavEndpoint, TlogWriter
 from rta.daemon.core import RTACore
@@ -79,10 +80,18 @@ class RTADaemon:
         self._interventions: InterventionLog | None = None
         if options.log_dir is not None:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            self._tlog = TlogWriter(Path(options.log_dir) / f"rta-{stamp}.tlog")
-            self._interventions = InterventionLog(
-                Path(options.log_dir) / f"interventions-{stamp}.jsonl"
-            )
+            log_dir = Path(options.log_dir)
+            try:
+                log_dir.mkdir(parents=True, exist_ok=True)
+                # append: a daemon restarted within the same second keeps the last one's log
+                self._tlog = TlogWriter(log_dir / f"rta-{stamp}.tlog", append=True)
+                self._interventions = InterventionLog(log_dir / f"interventions-{stamp}.jsonl")
+            except OSError as exc:
+                self.link.close()
+                raise ConfigError(
+                    f"log directory {str(log_dir)!r}: cannot write the daemon's logs: "
+                    f"{exc.strerror or exc}"
+                ) from exc
         self._stop = False
         self._last_heartbeat = -math.inf
         self._last_expire = -math.inf
@@ -117,7 +126,7 @@ class RTADaemon:
             self._tlog.close()
         if self._interventions is not None:
             self._interventions.close()
-        counters = dict(self.core.counters)
+        counters = self.core.summary()
         log.info("RTA daemon stopped: %s; link %s", counters, dict(self.link.counters))
 
     def _receive(self, msg: mavlink2.MAVLink_message) -> None:
@@ -152,12 +161,19 @@ class RTADaemon:
             silent = now - self._last_autopilot_wall
             if math.isfinite(self._last_autopilot_wall) and silent > self.core.stale_after_s:
                 for reply in self.core.hold(
-                    "autopilot_silent", f"no telemetry from the autopilot for {silent:.1f} s"
+                    "autopilot_silent", f"no autopilot telemetry for {silent:.1f} s"
                 ):
                     self._send(reply)
         if now - self._last_expire >= _EXPIRE_PERIOD_S:
             self._last_expire = now
-            self.core.traffic.expire(self.core.own.latest_vehicle_time_s)
+            expired = self.core.traffic.expire(self.core.own.latest_vehicle_time_s)
+            if expired:
+                timeout_s = self.core.traffic.timeout_s
+                self.core.count(
+                    "tracks_expired",
+                    f"{expired} ADS-B track(s) not heard for {timeout_s:g} s dropped",
+                    n=expired,
+                )
 
     def _send(self, msg: mavlink2.MAVLink_message) -> None:
         self.link.send(msg)

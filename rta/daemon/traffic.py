@@ -54,6 +54,7 @@ class TrafficTable:
         self.origin: GeodeticOrigin | None = None
         self.rejected: Counter[str] = Counter()
         self.accepted = 0
+        self.peak = 0
         self.degraded: Counter[str] = Counter()
         self._icao = np.zeros(max_tracks, dtype=np.int64)
         self._position = np.zeros((max_tracks, 3))
@@ -103,6 +104,7 @@ class TrafficTable:
             self._slots[msg.ICAO_address] = slot
             self._icao[slot] = msg.ICAO_address
             self._used[slot] = True
+            self.peak = max(self.peak, len(self._slots))
         self._position[slot] = position
         self._velocity[slot] = velocity
         self._stamp[slot] = stamp

@@ -40,15 +40,19 @@ class SimulationRun:
     steps: list[FilterResult]
 
 
-def simulate(mission: Mission, keep_steps: bool = False) -> SimulationRun:
+def simulate(
+    mission: Mission, keep_steps: bool = False, keep_trace: bool = True
+) -> SimulationRun:
     """Fly ``mission`` with the filter named by ``mission.rta.filter``.
 
     Parameters
     ----------
     keep_steps : bool
         Keep every :class:`FilterResult` (for plots of ``h(t)``); off by default.
+    keep_trace : bool
+        Record the flight for :meth:`Flight.trace` (plots, analysis).
     """
-    flight = Flight(mission)
+    flight = Flight(mission, keep_trace=keep_trace)
     core = RTACore(mission)
     ids = mission.mavlink
     mav = mavlink2.MAVLink(None, ids.system_id, ids.autopilot_component_id)

@@ -1,0 +1,117 @@
+"""Missions generated for the reliability tests: long flights with many encounters and tracks.
+
+Both start from the seed's own aircraft (``configs/seed-crossing-170.yaml``: east-bound
+at 170 m/s, 999 m up, 100 m collision radius) on a straight path long enough for the
+whole flight.
+
+- :func:`fuzz_mission`: intruders from the south crossing the path every
+  ``every_s`` seconds, so encounters keep happening while the fuzzer runs.
+- :func:`soak_mission`: ``tracks`` ADS-B aircraft of which a few are real intruders
+  (crossing from the south or north, oncoming) spread over the flight, and the rest
+  fly parallel to the path 20-80 km to either side: always far away, always
+  reported. ``rta.max_tracks`` below the number of tracks keeps the table at its bound.
+"""
+
+import random
+from pathlib import Path
+
+from fixedwing.mission import Mission, load_mission, parse_mission
+
+__all__ = ["SEED_CROSSING", "fuzz_mission", "soak_mission"]
+
+SEED_CROSSING = Path(__file__).resolve().parents[2] / "configs" / "seed-crossing-170.yaml"
+_SPEED_MPS = 170.0
+_ALTITUDE_D_M = -999.0
+
+
+def _long_flight(base: Mission, name: str, duration_s: float) -> dict:
+    data = base.model_dump(mode="json", by_alias=True)
+    data["name"] = name
+    data["sim"]["duration_s"] = duration_s
+    end_e = _SPEED_MPS * (duration_s + 60.0)
+    data["mission"]["waypoints_ned_m"] = [[0, 0, _ALTITUDE_D_M], [0, end_e, _ALTITUDE_D_M]]
+    data["traffic"] = []
+    data["obstacles"] = []
+    return data
+
+
+def _crossing(icao: int, t_s: float, from_north: bool = False) -> dict:
+    """An intruder that crosses the path where the nominal aircraft is at ``t_s``."""
+    vn = -130.0 if from_north else 130.0
+    return {
+        "icao": icao,
+        "callsign": f"X{icao & 0xFFFF:04X}",
+        "position_ned_m": [-vn * t_s, 0.0, _ALTITUDE_D_M - 1.0],
+        "velocity_ned_mps": [vn, _SPEED_MPS, 0.0],
+        "radius_m": 60.0,
+    }
+
+
+def _oncoming(icao: int, t_s: float) -> dict:
+    """An intruder flying west along the path, meeting the nominal aircraft at ``t_s``."""
+    return {
+        "icao": icao,
+        "callsign": f"O{icao & 0xFFFF:04X}",
+        "position_ned_m": [0.0, (_SPEED_MPS + 100.0) * t_s, _ALTITUDE_D_M - 1.0],
+        "velocity_ned_mps": [0.0, -100.0, 0.0],
+        "radius_m": 60.0,
+    }
+
+
+def fuzz_mission(
+    duration_s: float = 400.0, every_s: float = 25.0, first_s: float = 20.0
+) -> Mission:
+    """The seed's aircraft with a crossing intruder every ``every_s`` seconds."""
+    base = load_mission(SEED_CROSSING)
+    data = _long_flight(base, "fuzz-crossings", duration_s)
+    times = [first_s + k * every_s for k in range(int((duration_s - first_s) // every_s) + 1)]
+    data["traffic"] = [
+        _crossing(0xA20000 + k, t, from_north=bool(k % 2)) for k, t in enumerate(times)
+    ]
+    return parse_mission(data, source="<fuzz mission>")
+
+
+def soak_mission(
+    duration_s: float = 1800.0,
+    tracks: int = 500,
+    intruders: int = 6,
+    max_tracks: int = 256,
+    adsb_hz: float = 1.0,
+    seed: int = 5,
+) -> Mission:
+    """``tracks`` ADS-B aircraft, ``intruders`` of them real, over ``duration_s``.
+
+    ADS-B at ``adsb_hz`` per aircraft (1 Hz, a common receiver rate: the mock
+    autopilot's cost grows with traffic reports, see docs/reliability.md).
+    """
+    rng = random.Random(seed)
+    base = load_mission(SEED_CROSSING)
+    data = _long_flight(base, f"soak-{tracks}-tracks", duration_s)
+    data["rta"]["max_tracks"] = max_tracks
+    data["sim"]["adsb_hz"] = adsb_hz
+    traffic = []
+    spacing = duration_s / intruders
+    for k in range(intruders):
+        t = spacing * (k + 0.5)
+        if k % 3 == 2:
+            traffic.append(_oncoming(0xB00000 + k, t))
+        else:
+            traffic.append(_crossing(0xB00000 + k, t, from_north=bool(k % 2)))
+    path_length_m = _SPEED_MPS * duration_s
+    for k in range(tracks - intruders):
+        side = rng.choice((-1.0, 1.0))
+        traffic.append(
+            {
+                "icao": 0xC00000 + k,
+                "callsign": f"F{k:04d}",
+                "position_ned_m": [
+                    side * rng.uniform(20_000.0, 80_000.0),
+                    rng.uniform(-50_000.0, path_length_m),
+                    rng.uniform(-6000.0, -500.0),
+                ],
+                "velocity_ned_mps": [0.0, rng.uniform(60.0, 250.0), 0.0],
+                "radius_m": 30.0,
+            }
+        )
+    data["traffic"] = traffic
+    return parse_mission(data, source="<soak mission>")
