@@ -163,7 +163,7 @@ def run_condition(
         if adsb_rate is not None:
             probe_cmd += ["--adsb-rate", str(adsb_rate)]
         log_dir = tmp / "logs"
-        log_dir.mkdir()  # rta daemon does not create its --log-dir (see the report's notes)
+        log_dir.mkdir()
         if peer == "daemon":
             peer_cmd = [
                 sys.executable,
