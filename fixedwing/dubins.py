@@ -114,8 +114,8 @@ def input_matrix(x: np.ndarray) -> np.ndarray:
 
 
 def state_derivative(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Full dynamics ``x' = f(x) + g(x) u``, shape (7,)."""
-    return drift(x) + input_matrix(x) @ u
+    """Full dynamics ``x' = f(x) + g(x) u``, shape (7,) (the integrator's own arithmetic)."""
+    return np.array(_derivative([float(v) for v in x], float(u[0]), float(u[1]), float(u[2])))
 
 
 def _derivative(state: list[float], A_T: float, P: float, Q: float) -> list[float]:

@@ -25,10 +25,6 @@ class TrafficTruth:
     velocity_ned_mps: np.ndarray
     radius_m: float
 
-    def position_at(self, t_s: float) -> np.ndarray:
-        """NED position (m) at time ``t_s``."""
-        return self.position0_ned_m + t_s * self.velocity_ned_mps
-
 
 class World:
     """Traffic and obstacles of a mission, and the own aircraft's distance to each.

@@ -128,3 +128,17 @@ def test_singular_states_give_finite_dynamics(x):
     assert np.all(np.isfinite(dubins.rk4_step(x, u, 0.01)))
     f_R, dR_du = dubins.yaw_rate_dynamics(x)
     assert math.isfinite(f_R) and np.all(np.isfinite(dR_du))
+
+
+def test_the_integrator_flies_the_model_the_barriers_use():
+    """RK4 uses a fused scalar x' (speed); it must equal f(x) + g(x) u of the barriers."""
+    rng = np.random.default_rng(5)
+    states = np.vstack([STATES, random_states(50, seed=9) * [1, 1, 1, 1, 1.3, 1, 0.01]])
+    for x in states:
+        u = rng.uniform([-10, -1.5, -0.5], [10, 1.5, 0.5])
+        np.testing.assert_allclose(
+            dubins.state_derivative(x, u),
+            dubins.drift(x) + dubins.input_matrix(x) @ u,
+            rtol=1e-12,
+            atol=1e-12,
+        )
