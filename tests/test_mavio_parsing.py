@@ -11,9 +11,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 from mavio import MavEndpoint, SecureMAVLink
 from mavio.codec import Decoder
 from mavio.framing import MAX_FRAME_LEN, StreamFramer, scan_datagram
+from tests.support.datagrams import deliver
 
 KEY = bytes(range(32))
-DEADLINE_S = 1.0
 
 
 def frames(n=3, key=None, sysid=1):
@@ -43,16 +43,6 @@ def raw():
         yield s
 
 
-def deliver(ep, raw, datagrams):
-    before = ep.counters["rx_datagrams"]
-    for d in datagrams:
-        raw.sendto(d, ep.local_address)
-    got = []
-    end = time.monotonic() + DEADLINE_S
-    while ep.counters["rx_datagrams"] < before + len(datagrams) and time.monotonic() < end:
-        got += ep.poll(timeout_s=0.02)
-    assert ep.counters["rx_datagrams"] == before + len(datagrams), "datagrams lost on loopback"
-    return got
 
 
 def test_truncated_datagram_then_a_valid_one(endpoint, raw):

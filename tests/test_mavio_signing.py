@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from mavio import MavEndpoint, SecureMAVLink, SigningError, load_signing_key, signing_timestamp
 from mavio.signing import MAVLINK_EPOCH_UNIX_S
+from tests.support.datagrams import deliver
 
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
@@ -60,17 +61,6 @@ def raw():
         yield s
 
 
-def deliver(ep, raw, datagrams):
-    """Send datagrams from a raw socket; poll until all arrived; return accepted messages."""
-    before = ep.counters["rx_datagrams"]
-    for d in datagrams:
-        raw.sendto(d, ep.local_address)
-    got = []
-    end = time.monotonic() + DEADLINE_S
-    while ep.counters["rx_datagrams"] < before + len(datagrams) and time.monotonic() < end:
-        got += ep.poll(timeout_s=0.02)
-    assert ep.counters["rx_datagrams"] == before + len(datagrams), "datagrams lost on loopback"
-    return got
 
 
 # ---- key files ------------------------------------------------------------------------------
