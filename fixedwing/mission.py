@@ -17,6 +17,7 @@ import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
+import numpy as np
 import yaml
 from pydantic import (
     AfterValidator,
@@ -29,6 +30,8 @@ from pydantic import (
 )
 
 from fixedwing.errors import ConfigError
+from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.thrust import ThrustMap
 
 __all__ = [
     "FILTER_NAMES",
@@ -113,6 +116,10 @@ class Origin(_Section):
         description="longitude of the NED origin, degrees"
     )
     alt_m: Number = Field(description="altitude of the NED origin, metres above mean sea level")
+
+    def geodetic(self) -> GeodeticOrigin:
+        """The origin as a :class:`~fixedwing.geodesy.GeodeticOrigin` (NED conversions)."""
+        return GeodeticOrigin(self.lat_deg, self.lon_deg, self.alt_m)
 
 
 class Sim(_Section):
@@ -221,6 +228,10 @@ class Thrust(_Section):
         10.0, description="A_T at thrust 1"
     )
 
+    def thrust_map(self) -> ThrustMap:
+        """The map itself (:class:`~fixedwing.thrust.ThrustMap`)."""
+        return ThrustMap(self.trim, self.accel_at_zero_mps2, self.accel_at_full_mps2)
+
 
 class Vehicle(_Section):
     """The own aircraft."""
@@ -229,6 +240,20 @@ class Vehicle(_Section):
     radius_m: NonNegative = Field(10.0, description="radius of the sphere around the aircraft")
     limits: Limits = Field(Limits(), description="actuator limits and flight envelope")
     thrust: Thrust = Field(Thrust(), description="thrust map")
+
+    def input_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of ``u = [A_T, P, Q]`` (m/s^2, rad/s, rad/s) the aircraft can fly.
+
+        The rate limits, and ``A_T`` within both its limits and the thrust map's
+        range. The autopilot clips to this box and the safety filter solves inside
+        it, so both use this one definition.
+        """
+        limits = self.limits
+        u_min = np.array(limits.input_min)
+        u_max = np.array(limits.input_max)
+        u_min[0] = max(u_min[0], self.thrust.accel_at_zero_mps2)
+        u_max[0] = min(u_max[0], self.thrust.accel_at_full_mps2)
+        return u_min, u_max
 
 
 class MissionPlan(_Section):

@@ -35,9 +35,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
-from fixedwing.thrust import ThrustMap
 from mavio import MavEndpoint
 from mavio.ratelimit import RateLimitedLog
 from sim_autopilot import telemetry
@@ -110,20 +108,9 @@ class MockAutopilot:
         self.options = options
         self.flight = Flight(mission, keep_trace=options.trace_path is not None)
         ids = mission.mavlink
-        self.origin = GeodeticOrigin(
-            mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m
-        )
-        thrust = mission.vehicle.thrust
-        self.thrust_map = ThrustMap(
-            thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2
-        )
-        self.gate = OffboardGate(
-            ids.system_id,
-            ids.autopilot_component_id,
-            ids.rta_component_id,
-            mission.sim.offboard_timeout_s,
-            self.thrust_map,
-        )
+        self.origin = mission.origin.geodetic()
+        self.gate = OffboardGate.from_mission(mission)
+        self.thrust_map = self.gate.thrust_map
         self.link = MavEndpoint(
             options.listen_url,
             ids.system_id,

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fixedwing.mission import Mission
 from fixedwing.thrust import ThrustMap
 
 __all__ = ["OffboardGate", "Transition"]
@@ -72,6 +73,18 @@ class OffboardGate:
         self.last_echo_ms: int | None = None
         self._command: np.ndarray | None = None
         self._accepted_at_s = -math.inf
+
+    @classmethod
+    def from_mission(cls, mission: Mission) -> "OffboardGate":
+        """The gate of ``mission``: its identities, time-out and thrust map."""
+        ids = mission.mavlink
+        return cls(
+            ids.system_id,
+            ids.autopilot_component_id,
+            ids.rta_component_id,
+            mission.sim.offboard_timeout_s,
+            mission.vehicle.thrust.thrust_map(),
+        )
 
     def is_rta(self, msg: mavlink2.MAVLink_message) -> bool:
         """The message comes from the configured RTA's system and component."""

@@ -34,11 +34,7 @@ class Plant:
             ],
             dtype=float,
         )
-        limits = vehicle.limits
-        self.u_min = np.array(limits.input_min)
-        self.u_max = np.array(limits.input_max)
-        self.u_min[0] = max(self.u_min[0], vehicle.thrust.accel_at_zero_mps2)
-        self.u_max[0] = min(self.u_max[0], vehicle.thrust.accel_at_full_mps2)
+        self.u_min, self.u_max = vehicle.input_box()
 
     def limit(self, u: np.ndarray) -> np.ndarray:
         """Clip ``[A_T, P, Q]`` to the actuator limits; non-finite entries become 0."""

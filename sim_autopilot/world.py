@@ -61,6 +61,7 @@ class World:
         self._traffic_radii = np.array([a.radius_m for a in self.traffic])
         for shared in (self._icao, self._velocity):
             shared.flags.writeable = False  # handed out by traffic_state
+
     def traffic_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """ICAO addresses (N,), positions (N, 3) and velocities (N, 3) at ``t_s``."""
         return self._icao, self._position0 + t_s * self._velocity, self._velocity

@@ -32,7 +32,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing import dubins
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
-from fixedwing.thrust import ThrustMap
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
 from rta.daemon.own_state import OwnState
@@ -82,10 +81,7 @@ class RTACore:
         ids = mission.mavlink
         self.system_id = ids.system_id
         self.autopilot_component_id = ids.autopilot_component_id
-        thrust = mission.vehicle.thrust
-        self.thrust_map = ThrustMap(
-            thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2
-        )
+        self.thrust_map = mission.vehicle.thrust.thrust_map()
         self.encoder = mavlink2.MAVLink(None, ids.system_id, ids.rta_component_id)
         self.source: SetpointSource = AutopilotSetpoints(self.thrust_map)
         self.own = OwnState()
@@ -150,8 +146,7 @@ class RTACore:
             self.count("spoofed_source", f"ADSB_VEHICLE from system {msg.get_srcSystem()}")
             return
         now = self.own.latest_vehicle_time_s
-        own = self.own.sample(now)
-        reason = self.traffic.offer(msg, now, None if own is None else own.x[0:3])
+        reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
 

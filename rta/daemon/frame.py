@@ -10,18 +10,12 @@ it is moved into that frame through geodetic coordinates.
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import CylinderObstacle, Mission, SphereObstacle
 
-__all__ = ["mission_origin", "mission_in_frame"]
-
-
-def mission_origin(mission: Mission) -> GeodeticOrigin:
-    """The mission file's NED origin."""
-    o = mission.origin
-    return GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
+__all__ = ["mission_in_frame"]
 
 
 def mission_in_frame(mission: Mission, origin: GeodeticOrigin) -> Mission:
     """The same mission with obstacles and altitude limits relative to ``origin``."""
-    source = mission_origin(mission)
+    source = mission.origin.geodetic()
     if source == origin:
         return mission
     lift_m = source.alt_m - origin.alt_m

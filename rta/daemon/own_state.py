@@ -156,6 +156,13 @@ class OwnState:
         self.rejected[reason] += 1
         return False
 
+    @property
+    def position_ned_m(self) -> np.ndarray | None:
+        """The held position (m, NED) once the state is complete, else None (cheap)."""
+        if self._position is None or self._attitude is None or self._airspeed is None:
+            return None
+        return self._position[1]
+
     def sample(self, t_s: float) -> StateSample | None:
         """The state for a setpoint at vehicle time ``t_s``, or None if a part is missing."""
         if self._position is None or self._attitude is None or self._airspeed is None:

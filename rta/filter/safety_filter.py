@@ -103,12 +103,7 @@ class FilterSettings:
                         top_m=ob.top_m,
                     )
                 )
-        thrust = vehicle.thrust
-        accel_lo = max(limits.accel_mps2[0], thrust.accel_at_zero_mps2)
-        accel_hi = min(limits.accel_mps2[1], thrust.accel_at_full_mps2)
-        u_min = np.array(limits.input_min)
-        u_max = np.array(limits.input_max)
-        u_min[0], u_max[0] = accel_lo, accel_hi
+        u_min, u_max = vehicle.input_box()
         return cls(
             policy=policy_for(rta),
             u_min=u_min,

@@ -18,9 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
-from fixedwing.thrust import ThrustMap
 from rta.daemon.core import RTACore
 from rta.filter.safety_filter import FilterResult
 from rta.sim.wire import across_the_wire
@@ -40,9 +38,7 @@ class SimulationRun:
     steps: list[FilterResult]
 
 
-def simulate(
-    mission: Mission, keep_steps: bool = False, keep_trace: bool = True
-) -> SimulationRun:
+def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True) -> SimulationRun:
     """Fly ``mission`` with the filter named by ``mission.rta.filter``.
 
     Parameters
@@ -56,17 +52,9 @@ def simulate(
     core = RTACore(mission)
     ids = mission.mavlink
     mav = mavlink2.MAVLink(None, ids.system_id, ids.autopilot_component_id)
-    thrust = mission.vehicle.thrust
-    thrust_map = ThrustMap(thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2)
-    gate = OffboardGate(
-        ids.system_id,
-        ids.autopilot_component_id,
-        ids.rta_component_id,
-        mission.sim.offboard_timeout_s,
-        thrust_map,
-    )
-    o = mission.origin
-    origin = GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
+    gate = OffboardGate.from_mission(mission)
+    thrust_map = gate.thrust_map
+    origin = mission.origin.geodetic()
     for msg in telemetry.origin_messages(mav, origin, 0):
         _deliver(core, msg, gate, flight.t_s)
     steps: list[FilterResult] = []

@@ -19,9 +19,7 @@ __all__ = ["across_the_wire"]
 def _float_fields(message_type: type) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Names of the scalar and of the array ``float`` fields of a message type."""
     # array_lengths follows the wire order (ordered_fieldnames), fieldtypes the declared one
-    lengths = dict(
-        zip(message_type.ordered_fieldnames, message_type.array_lengths, strict=True)
-    )
+    lengths = dict(zip(message_type.ordered_fieldnames, message_type.array_lengths, strict=True))
     scalars, arrays = [], []
     for name, kind in zip(message_type.fieldnames, message_type.fieldtypes, strict=True):
         if kind == "float":

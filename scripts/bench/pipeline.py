@@ -19,7 +19,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 from bench.scenario import STATE, U_DES, YAW_RATE_DES, bench_mission, make_traffic
 from bench.stats import round_robin, summarize
 from fixedwing.geodesy import GeodeticOrigin
-from fixedwing.thrust import ThrustMap
 from mavio.codec import Decoder
 from mavio.framing import scan_datagram
 from mavio.signing import SecureMAVLink
@@ -49,7 +48,7 @@ def measure_pipeline(samples: int, warmup: int, gc_setpoints: int | None = None)
     origin = GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
     packer = mavlink2.MAVLink(None, ids.system_id, ids.autopilot_component_id)
     thrust = mission.vehicle.thrust
-    thrust_map = ThrustMap(thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2)
+    thrust_map = thrust.thrust_map()
     core = RTACore(mission)
     rates = np.array([U_DES[1], U_DES[2], YAW_RATE_DES])
     state = [

@@ -38,7 +38,6 @@ from pymavlink.dialects.v20 import common as mavlink2
 from bench.scenario import STATE, U_DES, YAW_RATE_DES, make_traffic
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
-from fixedwing.thrust import ThrustMap
 from mavio import MavEndpoint
 from sim_autopilot import telemetry
 
@@ -103,7 +102,7 @@ class _Probe:
         o = mission.origin
         self.origin = GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
         thrust = mission.vehicle.thrust
-        thrust_map = ThrustMap(thrust.trim, thrust.accel_at_zero_mps2, thrust.accel_at_full_mps2)
+        thrust_map = thrust.thrust_map()
         mav = self.link.mav
         self.state = telemetry.state_messages(
             mav, 0, STATE, np.array([U_DES[1], U_DES[2], YAW_RATE_DES]), thrust.trim, self.origin
