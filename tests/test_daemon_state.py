@@ -318,17 +318,17 @@ def test_impossible_own_state_is_rejected_and_counted(msg, reason):
 def test_the_sample_is_as_old_as_its_oldest_part():
     own = OwnState()
     assert own.sample(0.0) is None
-    own.observe_time(1000)
+    own.check_time(1000)
     assert own.offer(position(1000, x=10.0))
     assert own.sample(1.0) is None, "no attitude and no airspeed yet"
-    own.observe_time(1200)
+    own.check_time(1200)
     assert own.offer(attitude(1200, roll=0.1))
-    own.observe_time(1300)
+    own.check_time(1300)
     assert own.offer(vfr_hud(24.0))  # VFR_HUD has no time: the latest vehicle time seen
     sample = own.sample(1.5)
     np.testing.assert_allclose(sample.x, [10.0, 0.0, -150.0, 0.1, 0.0, 1.57, 24.0], atol=1e-6)
     assert sample.age_s == pytest.approx(0.5)
-    own.observe_time(1500)
+    own.check_time(1500)
     assert own.offer(position(1500, x=20.0))
     assert own.sample(1.5).age_s == pytest.approx(0.3)  # now the attitude is the oldest
 
@@ -338,16 +338,16 @@ def test_an_autopilot_reboot_resets_the_clock_and_drops_the_state():
     CLOCK_JUMP_SILENCE_S without the old one; a single old-stamped message is refused."""
     wall_s = [0.0]
     own = OwnState(clock=lambda: wall_s[0])
-    own.observe_time(100_000)
+    own.check_time(100_000)
     for msg in (attitude(100_000), position(100_000), vfr_hud()):
         assert own.offer(msg)
-    assert own.observe_time(98_500) is False, "a late message is not a reboot"
+    assert own.check_time(98_500) != "reset", "a late message is not a reboot"
     assert own.sample(100.0) is not None
-    assert own.observe_time(200) is False, "one message on a new clock is not yet a reboot"
+    assert own.check_time(200) != "reset", "one message on a new clock is not yet a reboot"
     assert own.sample(100.0) is not None
     wall_s[0] += CLOCK_JUMP_SILENCE_S
-    assert own.observe_time(220) is False
-    assert own.observe_time(240) is True
+    assert own.check_time(220) != "reset"
+    assert own.check_time(240) == "reset"
     assert own.clock_resets == 1
     assert own.latest_vehicle_time_s == pytest.approx(0.24)
     assert own.sample(0.24) is None, "state from before the reboot must not be used"

@@ -73,13 +73,6 @@ class OwnState:
         self._jump: tuple[float, int] | None = None
         self._last_on_clock = -math.inf  # wall time of the last message on the clock
 
-    def observe_time(self, time_boot_ms: int) -> bool:
-        """Advance the vehicle clock; True when it jumped back (the autopilot rebooted).
-
-        The same as :meth:`check_time` for callers that only care about reboots.
-        """
-        return self.check_time(time_boot_ms) == "reset"
-
     def check_time(self, time_boot_ms: int) -> str:
         """Judge one message's vehicle time against the clock and advance it.
 
