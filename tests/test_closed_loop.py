@@ -29,7 +29,7 @@ pytestmark = pytest.mark.slow
 
 @cache
 def run(path: Path, filter_name: str) -> SimulationRun:
-    return simulate(load_mission(path).with_filter(filter_name))
+    return simulate(load_mission(path).with_filter(filter_name), keep_steps=True)
 
 
 def barrier_radius_m(mission: Mission, object_name: str) -> float:
@@ -114,12 +114,14 @@ def test_several_intruders_at_once(filter_name):
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("filter_name", AVOIDING_FILTERS)
 def test_commands_stay_finite_and_inside_the_actuator_box(path, filter_name):
+    """The filter's own output, before the autopilot clips anything."""
     outcome = run(path, filter_name)
-    trace = outcome.flight.trace()
-    plant = outcome.flight.plant
-    assert np.all(np.isfinite(trace["u"]))
-    assert np.all(trace["u"] >= plant.u_min - 1e-12)
-    assert np.all(trace["u"] <= plant.u_max + 1e-12)
+    u = np.array([step.u for step in outcome.steps])
+    assert len(u) == outcome.result["setpoints"]
+    u_min, u_max = outcome.flight.mission.vehicle.input_box()
+    assert np.all(np.isfinite(u))
+    assert np.all(u >= u_min - 1e-12)
+    assert np.all(u <= u_max + 1e-12)
 
 
 def test_the_nominal_controller_tracks_a_path_with_a_corner():
