@@ -89,7 +89,7 @@ def barrier_traces(mission: Mission, trace: dict[str, np.ndarray]) -> list[Objec
     object's true radius (the filter assumes ``rta.traffic_radius_m`` for traffic).
     For a vertical cylinder below its top, ``p`` and ``v`` are projected onto the
     north-east plane; above its top the barrier is the 3-D one to the top's centre,
-    as the filter's :mod:`rta.barriers.cylinder` does.
+    as the filter's :mod:`rta.barriers.relative` does.
 
     Parameters
     ----------
@@ -124,7 +124,7 @@ def barrier_traces(mission: Mission, trace: dict[str, np.ndarray]) -> list[Objec
         p = position - own_ned_m
         v = np.asarray(aircraft.velocity_ned_mps, dtype=float) - own_v_ned_mps
         r = aircraft.radius_m + pad_m
-        h = np.array([cone_value(p[i], v[i], r)[0] for i in range(len(t_s))])
+        h = cone_value(p, v, r)[0]
         objects.append(
             ObjectTrace(
                 world.names[k],
@@ -143,12 +143,7 @@ def barrier_traces(mission: Mission, trace: dict[str, np.ndarray]) -> list[Objec
         r = obstacle.radius_m + pad_m
         if obstacle.kind == "sphere":
             position = np.tile(np.asarray(obstacle.center_ned_m, dtype=float), (len(t_s), 1))
-            h = np.array(
-                [
-                    cone_value(position[i] - own_ned_m[i], -own_v_ned_mps[i], r)[0]
-                    for i in range(len(t_s))
-                ]
-            )
+            h = cone_value(position - own_ned_m, -own_v_ned_mps, r)[0]
         else:
             position, h = _cylinder_barrier(obstacle, r, own_ned_m, own_v_ned_mps)
         objects.append(
@@ -172,17 +167,14 @@ def _cylinder_barrier(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Nearest axis points (N, 3) and ``h`` (N,) of a vertical cylinder."""
     top_ned = np.array([obstacle.center_ne_m[0], obstacle.center_ne_m[1], -obstacle.top_m])
-    positions = np.empty_like(own_ned_m)
-    h = np.empty(len(own_ned_m))
-    for i, (own, v_own) in enumerate(zip(own_ned_m, own_v_ned_mps, strict=True)):
-        p = top_ned - own
-        if -own[2] < obstacle.top_m:
-            h[i] = cone_value(p[:2], -v_own[:2], r)[0]
-            positions[i] = (top_ned[0], top_ned[1], own[2])
-        else:
-            h[i] = cone_value(p, -v_own, r)[0]
-            positions[i] = top_ned
-    return positions, h
+    below = -own_ned_m[:, 2] < obstacle.top_m
+    p = top_ned - own_ned_m
+    v = -own_v_ned_mps
+    p[below, 2] = 0.0
+    v[below, 2] = 0.0
+    positions = np.tile(top_ned, (len(own_ned_m), 1))
+    positions[below, 2] = own_ned_m[below, 2]
+    return positions, cone_value(p, v, r, below)[0]
 
 
 def plot_flight(

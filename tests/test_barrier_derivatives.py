@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 
 from fixedwing import dubins
-from rta.barriers.backstep import Backstepped, YawRateReference
+from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.c3bf import SPEED_EPS_MPS, CollisionCone
 from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
 from rta.barriers.molnar import MolnarBarrier
-from rta.barriers.relative import ObjectState
+from rta.barriers.obstacles import ObstacleFamily
+from rta.barriers.relative import ObjectSet, ObjectState
 
 SEED = 7
 N_RANDOM = 150
@@ -88,16 +89,21 @@ def random_object(
     return ObjectState("obj", position, velocity, radius, kind, top)
 
 
-def obstacle_row_at(barrier_type, obj: ObjectState, **kwargs):
+def obstacle_row(family: ObstacleFamily, obj: ObjectState, aircraft: AircraftKinematics):
+    """The filter's row in u = [A_T, P, Q] for one object."""
+    return family.evaluate(aircraft, ObjectSet.of([obj])).dynamic()[0]
+
+
+def obstacle_row_at(family: ObstacleFamily, obj: ObjectState):
     def row_at(x: np.ndarray, t: float) -> BarrierRow:
-        return barrier_type(moved_object(obj, t), **kwargs).row(AircraftKinematics.from_state(x))
+        return obstacle_row(family, moved_object(obj, t), AircraftKinematics.from_state(x))
 
     return row_at
 
 
-FAMILIES = {
-    "c3bf": (CollisionCone, {}),
-    "molnar": (MolnarBarrier, {"lookahead_s": 10.0}),
+FAMILIES: dict[str, ObstacleFamily] = {
+    "c3bf": CollisionCone(),
+    "molnar": MolnarBarrier(lookahead_s=10.0),
 }
 
 
@@ -111,16 +117,14 @@ def random_cases(kind: str, count: int = N_RANDOM):
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("kind", ["sphere", "cylinder"])
 def test_obstacle_rows_match_finite_differences(family, kind):
-    barrier_type, kwargs = FAMILIES[family]
     for x, u, obj in random_cases(kind):
-        assert_row_matches(obstacle_row_at(barrier_type, obj, **kwargs), x, u)
+        assert_row_matches(obstacle_row_at(FAMILIES[family], obj), x, u)
 
 
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("reference", ["static", "moving"])
 def test_backstepped_rows_match_finite_differences(family, reference):
     """h_B = h - (R* - R)^2 / (2 lambda) with R*(t) = R*_0 + t dR*/dt."""
-    barrier_type, kwargs = FAMILIES[family]
     rng = np.random.default_rng(SEED + 11)
     for x, u, obj in random_cases("sphere", 80):
         r0 = rng.uniform(-0.3, 0.3)
@@ -128,9 +132,10 @@ def test_backstepped_rows_match_finite_differences(family, reference):
         scale = 1e-4 if family == "c3bf" else 1e-3
 
         def row_at(xs, t, obj=obj, r0=r0, rate=rate, scale=scale):
-            inner = barrier_type(moved_object(obj, t), **kwargs)
+            aircraft = AircraftKinematics.from_state(xs)
+            rows = FAMILIES[family].evaluate(aircraft, ObjectSet.of([moved_object(obj, t)]))
             ref = YawRateReference(r0 + t * rate, rate)
-            return Backstepped(inner, ref, scale).row(AircraftKinematics.from_state(xs))
+            return backstep(rows.dynamic(), ref, scale, aircraft)[0]
 
         assert_row_matches(row_at, x, u)
 
@@ -139,18 +144,25 @@ def test_backstepped_rows_match_finite_differences(family, reference):
 @pytest.mark.parametrize("kind", ["sphere", "cylinder"])
 def test_kinematic_rows_match_finite_differences(family, kind):
     """With w = [A_T, Q, R] as inputs: p' = v, v' = -M(x) w (projected for cylinders)."""
-    barrier_type, kwargs = FAMILIES[family]
+    barrier = FAMILIES[family]
     rng = np.random.default_rng(SEED + 5)
     for x, _, obj in random_cases(kind, 80):
         w = rng.uniform([-10, -0.5, -0.3], [10, 0.5, 0.3])
         aircraft = AircraftKinematics.from_state(x)
-        barrier = barrier_type(obj, **kwargs)
-        row = barrier.kinematic_row(aircraft)
-        motion, r = barrier.motion(aircraft)
+        evaluation = barrier.evaluate(aircraft, ObjectSet.of([obj]))
+        row = evaluation.kinematic()[0]
+        motion = evaluation.motion
         vdot = motion.dv_dw @ w
+        if motion.horizontal[0]:
+            vdot[2] = 0.0
         delta = 1e-6
-        h_plus = barrier.value(motion.p + delta * motion.v, motion.v + delta * vdot, r)[0]
-        h_minus = barrier.value(motion.p - delta * motion.v, motion.v - delta * vdot, r)[0]
+        r, flat = np.array([obj.radius_m]), motion.horizontal
+
+        def h(p, v, r=r, flat=flat):
+            return barrier.value(p, v, r, flat)[0][0]
+
+        h_plus = h(motion.p + delta * motion.v, motion.v + delta * vdot)
+        h_minus = h(motion.p - delta * motion.v, motion.v - delta * vdot)
         fd = (h_plus - h_minus) / (2 * delta)
         predicted = row.Lf_h + row.Lg_h @ w
         scale = abs(row.Lf_h) + float(np.abs(row.Lg_h) @ np.abs(w)) + 1e-9
@@ -159,7 +171,7 @@ def test_kinematic_rows_match_finite_differences(family, kind):
 
 def test_naive_cone_cannot_use_the_roll_rate():
     for x, _, obj in random_cases("sphere", 30):
-        row = CollisionCone(obj).row(AircraftKinematics.from_state(x))
+        row = obstacle_row(CollisionCone(), obj, AircraftKinematics.from_state(x))
         assert row.Lg_h[1] == 0.0
 
 
@@ -167,8 +179,62 @@ def test_backstepping_gives_the_roll_rate_authority():
     for x, _, obj in random_cases("sphere", 30):
         aircraft = AircraftKinematics.from_state(x)
         ref = YawRateReference(aircraft.yaw_rate_radps + 0.1)
-        row = Backstepped(CollisionCone(obj), ref, 1e-4).row(aircraft)
+        rows = CollisionCone().evaluate(aircraft, ObjectSet.of([obj])).dynamic()
+        row = backstep(rows, ref, 1e-4, aircraft)[0]
         assert row.Lg_h[1] != 0.0
+
+
+def mixed_objects(x: np.ndarray) -> list[ObjectState]:
+    """Spheres and cylinders (below and above their top), inside, on the axis, far."""
+    rng = np.random.default_rng(SEED + 81)
+    objects = [random_object(rng, x, kind) for kind in ("sphere", "cylinder") * 6]
+    objects += [
+        ObjectState("inside", x[0:3] + np.array([30.0, 0, 0]), np.zeros(3), 100.0),
+        ObjectState("at the aircraft", x[0:3].copy(), np.array([0, -50.0, 0]), 100.0),
+        ObjectState("axis", x[0:3].copy(), np.zeros(3), 80.0, "cylinder", -x[2] + 300.0),
+        ObjectState("tower inside", x[0:3] + 20.0, np.zeros(3), 80.0, "cylinder", -x[2] + 50),
+    ]
+    return objects
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_a_set_of_objects_gives_each_object_its_own_row(family):
+    """Evaluated together (as the filter does) or one by one, the rows are the same."""
+    barrier = FAMILIES[family]
+    rng = np.random.default_rng(SEED + 91)
+    for _ in range(10):
+        x = random_aircraft(rng)
+        aircraft = AircraftKinematics.from_state(x)
+        objects = mixed_objects(x)
+        together = barrier.evaluate(aircraft, ObjectSet.of(objects))
+        dynamic, kinematic = together.dynamic(), together.kinematic()
+        for i, obj in enumerate(objects):
+            alone = barrier.evaluate(aircraft, ObjectSet.of([obj]))
+            for joint, single in (
+                (dynamic[i], alone.dynamic()[0]),
+                (kinematic[i], alone.kinematic()[0]),
+            ):
+                assert joint.name == single.name == f"{barrier.family}:{obj.name}"
+                assert joint.violated == single.violated
+                assert joint.h == pytest.approx(single.h, rel=1e-12, abs=1e-9)
+                assert joint.Lf_h == pytest.approx(single.Lf_h, rel=1e-12, abs=1e-9)
+                np.testing.assert_allclose(joint.Lg_h, single.Lg_h, rtol=1e-12, atol=1e-9)
+        assert dynamic[len(objects) - 4].violated and dynamic[len(objects) - 1].violated
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_below_a_cylinders_top_climbing_does_not_help(family):
+    """Horizontal geometry: no gradient in the down direction, even on the tower's axis."""
+    rng = np.random.default_rng(SEED + 101)
+    for _ in range(20):
+        x = random_aircraft(rng)
+        objects = [o for o in mixed_objects(x) if o.kind == "cylinder" and o.top_m > -x[2]]
+        evaluation = FAMILIES[family].evaluate(
+            AircraftKinematics.from_state(x), ObjectSet.of(objects)
+        )
+        assert evaluation.motion.horizontal.all()
+        assert np.all(evaluation.dh_dp[:, 2] == 0.0) and np.all(evaluation.dh_dv[:, 2] == 0.0)
+        assert np.all(np.isfinite(evaluation.dynamic().Lg))
 
 
 # --- near the singular points -------------------------------------------------------------
@@ -194,7 +260,9 @@ def test_c3bf_near_the_collision_sphere():
         # the surface (100 * gap metres away) is approached at up to ~500 m/s: keep the
         # difference step a small fraction of the time to reach it
         delta = 1e-3 * 100.0 * gap / 500.0
-        row = assert_row_matches(obstacle_row_at(CollisionCone, obj), x, u, delta=delta, rtol=1e-4)
+        row = assert_row_matches(
+            obstacle_row_at(FAMILIES["c3bf"], obj), x, u, delta=delta, rtol=1e-4
+        )
         assert not row.violated
 
 
@@ -209,7 +277,9 @@ def test_c3bf_at_small_relative_speed(speed):
         direction /= np.linalg.norm(direction)
         obj = ObjectState("slow", x[0:3] + 800 * rng.normal(size=3), v_uav + speed * direction, 100)
         u = random_input(rng) * 1e-3  # keep |v| small over the difference step
-        row = assert_row_matches(obstacle_row_at(CollisionCone, obj), x, u, delta=1e-5, rtol=1e-4)
+        row = assert_row_matches(
+            obstacle_row_at(FAMILIES["c3bf"], obj), x, u, delta=1e-5, rtol=1e-4
+        )
         p = obj.position_ned_m - x[0:3]
         v = obj.velocity_ned_mps - v_uav
         exact = p @ v + np.linalg.norm(v) * math.sqrt(p @ p - 100.0**2)
@@ -225,8 +295,8 @@ def test_rows_at_low_airspeed(speed_mps):
         x[6] = speed_mps
         obj = random_object(rng, x)
         u = random_input(rng) * 0.1
-        for barrier_type, kwargs in FAMILIES.values():
-            assert_row_matches(obstacle_row_at(barrier_type, obj, **kwargs), x, u, delta=1e-7)
+        for barrier in FAMILIES.values():
+            assert_row_matches(obstacle_row_at(barrier, obj), x, u, delta=1e-7)
 
 
 @pytest.mark.parametrize("pitch_deg", [85.0, 89.0, -89.0])
@@ -237,8 +307,8 @@ def test_rows_at_steep_pitch(pitch_deg):
         x[4] = math.radians(pitch_deg)
         obj = random_object(rng, x)
         u = random_input(rng)
-        for barrier_type, kwargs in FAMILIES.values():
-            assert_row_matches(obstacle_row_at(barrier_type, obj, **kwargs), x, u, delta=1e-8)
+        for barrier in FAMILIES.values():
+            assert_row_matches(obstacle_row_at(barrier, obj), x, u, delta=1e-8)
 
 
 def test_inside_the_sphere_the_row_is_the_range_rate_and_flagged():
@@ -248,7 +318,7 @@ def test_inside_the_sphere_the_row_is_the_range_rate_and_flagged():
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
         obj = ObjectState("in", x[0:3] + 50.0 * direction, rng.normal(size=3) * 30, 100.0)
-        row = assert_row_matches(obstacle_row_at(CollisionCone, obj), x, random_input(rng))
+        row = assert_row_matches(obstacle_row_at(FAMILIES["c3bf"], obj), x, random_input(rng))
         assert row.violated
         p = obj.position_ned_m - x[0:3]
         v = obj.velocity_ned_mps - dubins.velocity_ned(x)
@@ -273,11 +343,11 @@ def test_singular_points_give_finite_rows(case, kind):
     obj = ObjectState("s", x[0:3] + spec["offset"], velocity, 100.0, kind, top_m=2000.0)
     aircraft = AircraftKinematics.from_state(x)
     rows = []
-    for barrier_type, kwargs in FAMILIES.values():
-        barrier = barrier_type(obj, **kwargs)
-        rows += [barrier.row(aircraft), barrier.kinematic_row(aircraft)]
+    for barrier in FAMILIES.values():
+        evaluation = barrier.evaluate(aircraft, ObjectSet.of([obj]))
+        rows += [evaluation.dynamic()[0], evaluation.kinematic()[0]]
         ref = YawRateReference(0.1, 0.01)
-        rows.append(Backstepped(barrier, ref, 1e-4).row(aircraft))
+        rows.append(backstep(evaluation.dynamic(), ref, 1e-4, aircraft)[0])
     for row in rows:
         assert math.isfinite(row.h) and math.isfinite(row.Lf_h)
         assert np.all(np.isfinite(row.Lg_h))

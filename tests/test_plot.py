@@ -43,7 +43,7 @@ def test_barrier_of_traffic_matches_cone_value_at_one_sample():
     p = trace["traffic_ned_m"][i, k] - trace["x"][i, 0:3]
     v = np.array(aircraft.velocity_ned_mps) - dubins.velocity_ned(trace["x"][i])
     r = aircraft.radius_m + mission.vehicle.radius_m + mission.rta.margin_m
-    assert objects[k].h[i] == pytest.approx(cone_value(p, v, r)[0], rel=1e-12)
+    assert objects[k].h[i] == pytest.approx(cone_value(p[None], v[None], r)[0][0], rel=1e-12)
     assert objects[k].collision_radius_m == pytest.approx(r)
     assert objects[k].separation_m[i] == pytest.approx(np.linalg.norm(p))
 
@@ -57,7 +57,7 @@ def test_barrier_of_a_sphere_matches_cone_value_and_the_result():
     p = np.array(obstacle.center_ned_m) - trace["x"][i, 0:3]
     v = -dubins.velocity_ned(trace["x"][i])
     r = obstacle.radius_m + mission.vehicle.radius_m + mission.rta.margin_m
-    assert sphere.h[i] == pytest.approx(cone_value(p, v, r)[0], rel=1e-12)
+    assert sphere.h[i] == pytest.approx(cone_value(p[None], v[None], r)[0][0], rel=1e-12)
     # The trace samples setpoints, the result every physics step: close, never below.
     assert sphere.separation_m.min() >= run.result["min_separation_m"] - 1e-9
     assert sphere.separation_m.min() == pytest.approx(run.result["min_separation_m"], abs=0.5)
@@ -74,7 +74,7 @@ def test_barrier_of_a_cylinder_is_the_horizontal_cone_below_its_top():
     p = np.array(obstacle.center_ne_m) - x[0:2]
     v = -dubins.velocity_ned(x)[0:2]
     r = obstacle.radius_m + mission.vehicle.radius_m + mission.rta.margin_m
-    assert tower.h[i] == pytest.approx(cone_value(p, v, r)[0], rel=1e-12)
+    assert tower.h[i] == pytest.approx(cone_value(p[None], v[None], r)[0][0], rel=1e-12)
     assert tower.separation_m[i] == pytest.approx(math.hypot(*p))
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rta.barriers.base import BarrierRow
+from rta.barriers.base import BarrierRow, RowBlock
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.qp import build_qp, closed_form, row_residuals
 from rta.filter.solve import solve_cbf_qp
@@ -32,7 +32,7 @@ def kkt_residual(rows, u, u_des, weights, tol=1e-6):
     2 W (u - u_des) = sum_i lambda_i a_i + sum_j (mu_lo_j - mu_hi_j) e_j over the active
     set, with all multipliers >= 0. Returns (stationarity residual, min multiplier).
     """
-    problem = build_qp(rows, u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
+    problem = build_qp(RowBlock.from_rows(rows), u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
     A = problem.G[:, :3]
     slack = A @ u - problem.lower
     columns = [A[i] for i in range(len(rows)) if slack[i] <= tol]
@@ -64,7 +64,9 @@ def test_one_barrier_matches_the_seed_closed_form(weights):
         expected = closed_form(row, u_des, weights, GAMMA)
         if np.any(expected < U_MIN) or np.any(expected > U_MAX):
             continue  # bounds would be active: not the closed form's case
-        step = solve_cbf_qp(solver, [row], u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
+        step = solve_cbf_qp(
+            solver, RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, weights, RHO, GAMMA
+        )
         assert step.status == "solved"
         np.testing.assert_allclose(step.u, expected, atol=2e-5)
         assert not step.infeasible
@@ -76,7 +78,9 @@ def test_closed_form_keeps_a_command_that_already_satisfies_the_row():
     row = BarrierRow("ok", 1.0, 5.0, np.array([1.0, 0.0, 0.0]))
     u_des = np.array([0.1, 0.2, 0.3])
     np.testing.assert_array_equal(closed_form(row, u_des, np.ones(3), GAMMA), u_des)
-    step = solve_cbf_qp(PiqpDense(), [row], u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    step = solve_cbf_qp(
+        PiqpDense(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     assert step.status == "pass"
     np.testing.assert_array_equal(step.u, u_des)
 
@@ -91,11 +95,13 @@ def test_several_barriers_and_bounds_satisfy_kkt(m):
         u_feasible = rng.uniform(U_MIN, U_MAX) * 0.9
         rows = feasible_rows(rng, m, u_feasible)
         u_des = rng.uniform(U_MIN, U_MAX) * 1.5  # sometimes outside the box
-        step = solve_cbf_qp(solver, rows, u_des, U_MIN, U_MAX, weights, RHO, GAMMA)
+        step = solve_cbf_qp(
+            solver, RowBlock.from_rows(rows), u_des, U_MIN, U_MAX, weights, RHO, GAMMA
+        )
         assert np.all(np.isfinite(step.u))
         assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
         assert not step.infeasible
-        residuals = row_residuals(rows, step.u, GAMMA)
+        residuals = row_residuals(RowBlock.from_rows(rows), step.u, GAMMA)
         scales = np.array([np.linalg.norm(r.Lg_h) for r in rows])
         # a binding row gives by about its multiplier / (2 rho): 1e-3 of an input unit
         assert np.all(residuals >= -1e-3 * scales)
@@ -115,7 +121,9 @@ def test_infeasible_rows_give_a_bounded_command_and_a_flag():
         BarrierRow("up", 0.0, -20.0, np.array([1.0, 0.0, 0.0])),
         BarrierRow("down", 0.0, -20.0, np.array([-1.0, 0.0, 0.0])),
     ]
-    step = solve_cbf_qp(PiqpDense(), rows, np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    step = solve_cbf_qp(
+        PiqpDense(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     assert step.infeasible
     assert np.all(np.isfinite(step.u))
     assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
@@ -125,7 +133,9 @@ def test_infeasible_rows_give_a_bounded_command_and_a_flag():
 def test_infeasible_row_is_relaxed_minimally_against_the_box():
     """A_T >= 15 cannot hold with A_T <= 10: the command saturates at the bound."""
     rows = [BarrierRow("push", 0.0, -15.0, np.array([1.0, 0.0, 0.0]))]
-    step = solve_cbf_qp(PiqpDense(), rows, np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    step = solve_cbf_qp(
+        PiqpDense(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     assert step.infeasible
     assert step.u[0] == pytest.approx(U_MAX[0], abs=1e-5)
     assert step.slack[0] == pytest.approx(5.0, rel=1e-3)
@@ -136,7 +146,9 @@ def test_higher_priority_rows_are_relaxed_less():
         BarrierRow("obstacle", 0.0, -5.0, np.array([1.0, 0.0, 0.0])),
         BarrierRow("envelope", 0.0, -5.0, np.array([-1.0, 0.0, 0.0]), priority=1e3),
     ]
-    step = solve_cbf_qp(PiqpDense(), rows, np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    step = solve_cbf_qp(
+        PiqpDense(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     assert step.infeasible
     assert step.slack[1] < 1e-2 * step.slack[0]
 
@@ -159,7 +171,9 @@ def test_hostile_numbers_never_leave_the_box(bad):
         "bad", bad.get("h", 1.0), bad.get("Lf", -10.0), bad.get("Lg", np.array([1.0, 0, 0]))
     )
     u_des = bad.get("u_des", np.zeros(3))
-    step = solve_cbf_qp(PiqpDense(), [row], u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    step = solve_cbf_qp(
+        PiqpDense(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     assert np.all(np.isfinite(step.u))
     assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
     if "u_des" not in bad:  # a barrier that cannot be evaluated is never silently ignored
@@ -169,8 +183,12 @@ def test_hostile_numbers_never_leave_the_box(bad):
 def test_solver_result_is_copied_not_a_live_view():
     solver = PiqpDense()
     row = BarrierRow("a", 0.0, -1.0, np.array([1.0, 0.0, 0.0]))
-    first = solve_cbf_qp(solver, [row], np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    first = solve_cbf_qp(
+        solver, RowBlock.from_rows([row]), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     kept = first.u.copy()
     other = BarrierRow("b", 0.0, -3.0, np.array([0.0, 0.0, 1.0]))
-    solve_cbf_qp(solver, [other], np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA)
+    solve_cbf_qp(
+        solver, RowBlock.from_rows([other]), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
     np.testing.assert_array_equal(first.u, kept)

@@ -210,11 +210,9 @@ def drop_between(msgids, t0_s: float, t1_s: float | None):
     """A ``during`` that drops ``msgids`` towards the daemon from ``t0_s`` to ``t1_s`` (or on)."""
 
     def during(relay: UdpRelay, pair: LoopbackPair) -> dict:
-        relay.wait_vehicle_time(t0_s, 60.0, "drop-out start")
-        relay.faults[TO_DAEMON].drop_msgids = frozenset(msgids)
+        relay.schedule(t0_s, TO_DAEMON, drop_msgids=frozenset(msgids))
         if t1_s is not None:
-            relay.wait_vehicle_time(t1_s, 60.0, "drop-out end")
-            relay.faults[TO_DAEMON].drop_msgids = frozenset()
+            relay.schedule(t1_s, TO_DAEMON, drop_msgids=frozenset())
         return {"window_s": [t0_s, t1_s]}
 
     return during
@@ -263,22 +261,18 @@ def test_stopped_telemetry_silences_the_daemon_and_it_says_why(tmp_path):
 
     def during(relay: UdpRelay, pair: LoopbackPair) -> dict:
         t0, t1 = windows["own_state"]
-        relay.wait_vehicle_time(t0, 60.0, "own-state cut")
-        relay.faults[TO_DAEMON].drop_msgids = OWN_STATE_IDS
-        relay.wait_vehicle_time(t1, 60.0, "own-state cut end")
-        relay.faults[TO_DAEMON].drop_msgids = frozenset()
+        relay.schedule(t0, TO_DAEMON, drop_msgids=OWN_STATE_IDS)
+        relay.schedule(t1, TO_DAEMON, drop_msgids=frozenset())
         t0, t1 = windows["everything"]
-        relay.wait_vehicle_time(t0, 60.0, "telemetry cut")
-        relay.faults[TO_DAEMON].cut = True
-        relay.wait_vehicle_time(t1, 60.0, "telemetry cut end")
-        relay.faults[TO_DAEMON].cut = False
+        relay.schedule(t0, TO_DAEMON, cut=True)
+        relay.schedule(t1, TO_DAEMON, cut=False)
         return {"windows_s": windows}
 
     flown = fly(tmp_path, mission, lockstep=True, during=during)
     t0, t1 = windows["own_state"]
-    quiet_own = [s for s in flown.setpoints if t0 + stale_s + 0.05 <= s[1] / 1000.0 <= t1]
+    quiet_own = [s for s in flown.setpoints if t0 + stale_s + 0.05 <= s[1] / 1000.0 < t1]
     t0, t1 = windows["everything"]
-    quiet_all = [s for s in flown.setpoints if t0 + 0.05 <= s[1] / 1000.0 <= t1]
+    quiet_all = [s for s in flown.setpoints if t0 + 0.05 <= s[1] / 1000.0 < t1]
     flown.extra.update(setpoints_in_own_state_cut=len(quiet_own), setpoints_in_cut=len(quiet_all))
     flown.report("telemetry_cut_seed-crossing")
     assert not quiet_own, f"setpoints answered on a stale state: {quiet_own[:5]}"

@@ -1,22 +1,25 @@
 """Control barrier functions of the aircraft: one module per family."""
 
-from rta.barriers.backstep import Backstepped, YawRateReference
-from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow, ObstacleBarrier
+from rta.barriers.backstep import YawRateReference, backstep
+from rta.barriers.base import AircraftKinematics, BarrierRow, RowBlock
 from rta.barriers.c3bf import CollisionCone
 from rta.barriers.envelope import FlightEnvelope, envelope_rows
 from rta.barriers.molnar import MolnarBarrier
-from rta.barriers.relative import ObjectState
+from rta.barriers.obstacles import ObstacleEvaluation, ObstacleFamily
+from rta.barriers.relative import ObjectSet, ObjectState
 
 __all__ = [
     "AircraftKinematics",
-    "Backstepped",
-    "Barrier",
     "BarrierRow",
     "CollisionCone",
     "FlightEnvelope",
     "MolnarBarrier",
+    "ObjectSet",
     "ObjectState",
-    "ObstacleBarrier",
+    "ObstacleEvaluation",
+    "ObstacleFamily",
+    "RowBlock",
     "YawRateReference",
+    "backstep",
     "envelope_rows",
 ]

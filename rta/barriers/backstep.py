@@ -17,9 +17,9 @@ difference, clipped to the yaw accelerations the aircraft can produce).
 
 from dataclasses import dataclass
 
-from rta.barriers.base import AircraftKinematics, Barrier, BarrierRow, ObstacleBarrier
+from rta.barriers.base import AircraftKinematics, RowBlock
 
-__all__ = ["YawRateReference", "Backstepped"]
+__all__ = ["YawRateReference", "backstep"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,38 +30,21 @@ class YawRateReference:
     rate_radps2: float = 0.0
 
 
-class Backstepped(Barrier):
-    """``h_B = h - (R* - R)^2 / (2 scale)`` around an obstacle barrier.
+def backstep(
+    rows: RowBlock, reference: YawRateReference, scale: float, aircraft: AircraftKinematics
+) -> RowBlock:
+    """The rows of ``h_B = h - (R* - R)^2 / (2 scale)`` from the obstacle rows of ``h``.
 
-    Parameters
-    ----------
-    inner : ObstacleBarrier
-        The barrier being extended (C3BF or Molnar).
-    reference : YawRateReference
-        ``R*`` and ``dR*/dt`` for this step.
-    scale : float
-        ``lambda`` of the seed paper (or ``mu_e`` for Molnar), in (m^2/s) / (rad/s)^2
-        for the cone (units of ``h`` per squared yaw-rate error).
+    ``rows`` are in ``u = [A_T, P, Q]``. ``scale`` is ``lambda`` of the seed paper
+    (or ``mu_e`` for Molnar), in units of ``h`` per squared yaw-rate error
+    ((m^2/s) / (rad/s)^2 for the cone).
     """
-
-    def __init__(self, inner: ObstacleBarrier, reference: YawRateReference, scale: float):
-        self.inner = inner
-        self.reference = reference
-        self.scale = scale
-        self.name = f"{inner.name}+backstep"
-
-    def row(self, aircraft: AircraftKinematics) -> BarrierRow:
-        """CBF row of ``h_B`` in ``u = [A_T, P, Q]``."""
-        return self.extend(self.inner.row(aircraft), aircraft)
-
-    def extend(self, base: BarrierRow, aircraft: AircraftKinematics) -> BarrierRow:
-        """The backstepped row from the inner barrier's row (already evaluated)."""
-        error = self.reference.value_radps - aircraft.yaw_rate_radps
-        return BarrierRow(
-            name=self.name,
-            h=base.h - error * error / (2.0 * self.scale),
-            Lf_h=base.Lf_h
-            - error * (self.reference.rate_radps2 - aircraft.yaw_rate_drift) / self.scale,
-            Lg_h=base.Lg_h + (error / self.scale) * aircraft.yaw_rate_input,
-            violated=base.violated,
-        )
+    error = reference.value_radps - aircraft.yaw_rate_radps
+    return RowBlock(
+        tuple(f"{name}+backstep" for name in rows.names),
+        rows.h - error * error / (2.0 * scale),
+        rows.Lf - error * (reference.rate_radps2 - aircraft.yaw_rate_drift) / scale,
+        rows.Lg + (error / scale) * aircraft.yaw_rate_input,
+        rows.priority,
+        rows.violated,
+    )

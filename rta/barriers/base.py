@@ -1,15 +1,15 @@
 """What every barrier shares: the aircraft's kinematics at one instant and one CBF row.
 
-A barrier turns the aircraft state (and, for obstacles, the object's state) into a
-row of the safety filter's QP, ``L_f h + L_g h u + gamma h >= 0`` with
-``u = [A_T, P, Q]``. Every barrier implements :meth:`Barrier.row`; obstacle barriers
-also implement :meth:`ObstacleBarrier.kinematic_row`, the same barrier with
-``w = [A_T, Q, R]`` as inputs through ``v' = M(x) w``, which the backstepping
-barriers use to find a safe yaw rate.
+A barrier turns the aircraft state (and, for obstacles, the objects' states) into
+rows of the safety filter's QP, ``L_f h + L_g h u + gamma h >= 0`` with
+``u = [A_T, P, Q]``. The filter works on a step's rows stacked as arrays
+(:class:`RowBlock`), so that every barrier family is evaluated for all nearby
+objects at once (:mod:`rta.barriers.obstacles`); :class:`BarrierRow` is one row of
+a block, for logs and tests.
 """
 
 import math
-from abc import ABC, abstractmethod
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -17,7 +17,12 @@ import numpy as np
 
 from fixedwing import dubins
 
-__all__ = ["AircraftKinematics", "BarrierRow", "Barrier", "ObstacleBarrier"]
+__all__ = ["AircraftKinematics", "BarrierRow", "RowBlock", "MAX_INPUT_COEFFICIENT"]
+
+_MAP_COLUMNS = [0, 2, 1]
+
+#: Largest usable magnitude of an ``L_g h`` entry; beyond it the row's norm could overflow.
+MAX_INPUT_COEFFICIENT = 1e150
 
 
 class BarrierRow(NamedTuple):
@@ -51,6 +56,105 @@ class BarrierRow(NamedTuple):
     Lg_h: np.ndarray
     violated: bool = False
     priority: float = 1.0
+
+
+@dataclass(frozen=True)
+class RowBlock:
+    """A step's rows as arrays: what the QP, the checks and the logs work on.
+
+    Attributes
+    ----------
+    names : tuple of str
+        One per row, as :attr:`BarrierRow.name`.
+    h, Lf : numpy.ndarray, shape (m,)
+        Barrier values and drift terms.
+    Lg : numpy.ndarray, shape (m, 3)
+        Input coefficients.
+    priority : numpy.ndarray, shape (m,)
+        Slack-weight multipliers.
+    violated : numpy.ndarray, shape (m,), bool
+        The state is outside the row's safe set (see :class:`BarrierRow`).
+
+    Indexing with an integer and iterating give :class:`BarrierRow` objects.
+    """
+
+    names: tuple[str, ...]
+    h: np.ndarray
+    Lf: np.ndarray
+    Lg: np.ndarray
+    priority: np.ndarray
+    violated: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "RowBlock":
+        """No rows."""
+        return cls((), np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool))
+
+    @classmethod
+    def from_rows(cls, rows: Sequence[BarrierRow]) -> "RowBlock":
+        """Stack single rows (tests and tools; the filter builds blocks directly)."""
+        m = len(rows)
+        if m == 0:
+            return cls.empty()
+        return cls(
+            tuple(r.name for r in rows),
+            np.array([r.h for r in rows], dtype=float),
+            np.array([r.Lf_h for r in rows], dtype=float),
+            np.array([r.Lg_h for r in rows], dtype=float).reshape(m, 3),
+            np.array([r.priority for r in rows], dtype=float),
+            np.array([r.violated for r in rows], dtype=bool),
+        )
+
+    @classmethod
+    def concat(cls, blocks: Sequence["RowBlock"]) -> "RowBlock":
+        """The rows of ``blocks`` in order."""
+        return cls(
+            tuple(name for b in blocks for name in b.names),
+            np.concatenate([b.h for b in blocks]),
+            np.concatenate([b.Lf for b in blocks]),
+            np.concatenate([b.Lg for b in blocks]),
+            np.concatenate([b.priority for b in blocks]),
+            np.concatenate([b.violated for b in blocks]),
+        )
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, i: int) -> BarrierRow:
+        return BarrierRow(
+            self.names[i],
+            float(self.h[i]),
+            float(self.Lf[i]),
+            self.Lg[i],
+            bool(self.violated[i]),
+            float(self.priority[i]),
+        )
+
+    def __iter__(self) -> Iterator[BarrierRow]:
+        return (self[i] for i in range(len(self)))
+
+    def finite(self) -> np.ndarray:
+        """Rows whose every number is finite and ``|L_g h|`` below :data:`MAX_INPUT_COEFFICIENT`.
+
+        Shape (m,). The bound keeps the row's norm finite (the QP divides by it).
+        """
+        return (
+            np.isfinite(self.h)
+            & np.isfinite(self.Lf)
+            & np.isfinite(self.priority)
+            & (np.abs(self.Lg).max(axis=1, initial=0.0) < MAX_INPUT_COEFFICIENT)
+        )
+
+    def subset(self, mask: np.ndarray) -> "RowBlock":
+        """The rows where the boolean ``mask`` is true."""
+        return RowBlock(
+            tuple(self.names[i] for i in np.flatnonzero(mask)),
+            self.h[mask],
+            self.Lf[mask],
+            self.Lg[mask],
+            self.priority[mask],
+            self.violated[mask],
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,27 +204,20 @@ class AircraftKinematics:
     def from_state(cls, x: np.ndarray) -> "AircraftKinematics":
         """Evaluate the model at state ``x`` (shape (7,))."""
         x = np.array(x, dtype=float)
-        axes = dubins.body_axes_ned(x[3], x[4], x[5])
-        V = float(x[6])
+        phi, theta, psi, V = x[3:7].tolist()
+        axes = dubins.body_axes_ned(phi, theta, psi)
         R = dubins.coordinated_yaw_rate(x)
-        forward, right, down = axes[:, 0], axes[:, 1], axes[:, 2]
-        accel_input = np.zeros((3, 3))
-        accel_input[:, 0] = forward
-        accel_input[:, 2] = -V * down
-        accel_map = np.empty((3, 3))
-        accel_map[:, 0] = forward
-        accel_map[:, 1] = -V * down
-        accel_map[:, 2] = V * right
         f_R, dR_du = dubins.yaw_rate_dynamics(x)
         return cls(
             x=x,
             position_ned_m=x[0:3],
-            velocity_ned_mps=V * forward,
+            velocity_ned_mps=V * axes[:, 0],
             axes_ned=axes,
             yaw_rate_radps=R,
-            accel_drift_mps2=(V * R) * right,
-            accel_input=accel_input,
-            accel_map=accel_map,
+            accel_drift_mps2=(V * R) * axes[:, 1],
+            # columns b1, 0, -V b3 and b1, -V b3, V b2 (body axes b1, b2, b3 in NED)
+            accel_input=axes * np.array([1.0, 0.0, -V]),
+            accel_map=axes[:, _MAP_COLUMNS] * np.array([1.0, -V, V]),
             yaw_rate_drift=f_R,
             yaw_rate_input=dR_du,
             drift=dubins.drift(x),
@@ -136,25 +233,3 @@ class AircraftKinematics:
         """Largest coordinated yaw rate at the bank limit (rad/s), for the kinematic filter."""
         V = max(float(self.x[6]), dubins.MIN_SPEED_MPS)
         return dubins.GRAVITY_MPS2 * math.sin(bank_max_rad) * abs(math.cos(self.x[4])) / V
-
-
-class Barrier(ABC):
-    """A control barrier function of the aircraft state."""
-
-    name: str
-
-    @abstractmethod
-    def row(self, aircraft: AircraftKinematics) -> BarrierRow:
-        """The CBF row in the inputs ``u = [A_T, P, Q]``."""
-
-
-class ObstacleBarrier(Barrier):
-    """A barrier against one object; also has a kinematic-level row for backstepping."""
-
-    @abstractmethod
-    def kinematic_row(self, aircraft: AircraftKinematics) -> BarrierRow:
-        """The same barrier's row in ``w = [A_T, Q, R]`` through ``v' = M(x) w``."""
-
-    def both_rows(self, aircraft: AircraftKinematics) -> tuple[BarrierRow, BarrierRow]:
-        """:meth:`row` and :meth:`kinematic_row` together (subclasses share the work)."""
-        return self.row(aircraft), self.kinematic_row(aircraft)

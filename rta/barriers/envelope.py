@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rta.barriers.base import AircraftKinematics, BarrierRow
+from rta.barriers.base import AircraftKinematics, RowBlock
 
 __all__ = ["ENVELOPE_PRIORITY", "ENVELOPE_ROW_NAMES", "FlightEnvelope", "envelope_rows"]
 
@@ -61,8 +61,13 @@ ENVELOPE_ROW_NAMES = (
     "altitude-ceiling",
 )
 
+_PRIORITY = np.full(len(ENVELOPE_ROW_NAMES), ENVELOPE_PRIORITY)
+_PRIORITY.setflags(write=False)
+_NOT_VIOLATED = np.zeros(len(ENVELOPE_ROW_NAMES), dtype=bool)
+_NOT_VIOLATED.setflags(write=False)
 
-def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> list[BarrierRow]:
+
+def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> RowBlock:
     """The eight envelope rows, in the order of :data:`ENVELOPE_ROW_NAMES`.
 
     With ``f`` and ``g`` the model's drift and input matrix, the Euler-angle rates
@@ -83,17 +88,19 @@ def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> lis
     altitude = aircraft.altitude_m
     v_min, v_max = envelope.speed_mps
     floor, ceiling = envelope.altitude_m
-    h = (
-        V - v_min,
-        v_max - V,
-        envelope.bank_rad - phi,
-        envelope.bank_rad + phi,
-        envelope.pitch_rad - theta,
-        envelope.pitch_rad + theta,
-        altitude - floor + T * climb,
-        ceiling - altitude - T * climb,
+    h = np.array(
+        [
+            V - v_min,
+            v_max - V,
+            envelope.bank_rad - phi,
+            envelope.bank_rad + phi,
+            envelope.pitch_rad - theta,
+            envelope.pitch_rad + theta,
+            altitude - floor + T * climb,
+            ceiling - altitude - T * climb,
+        ]
     )
-    Lf = (0.0, 0.0, -f_phi, f_phi, -f_theta, f_theta, floor_Lf, -floor_Lf)
+    Lf = np.array([0.0, 0.0, -f_phi, f_phi, -f_theta, f_theta, floor_Lf, -floor_Lf])
     Lg = np.array(
         [
             [1.0, 0.0, 0.0],
@@ -106,7 +113,4 @@ def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> lis
             [-g for g in floor_Lg],
         ]
     )
-    return [
-        BarrierRow(name, h[i], Lf[i], Lg[i], priority=ENVELOPE_PRIORITY)
-        for i, name in enumerate(ENVELOPE_ROW_NAMES)
-    ]
+    return RowBlock(ENVELOPE_ROW_NAMES, h, Lf, Lg, _PRIORITY, _NOT_VIOLATED)

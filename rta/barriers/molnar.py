@@ -6,53 +6,48 @@ geometries as the collision cone apply (3-D for spheres, horizontal for cylinder
 the filter backsteps it with ``mu_e = rta.molnar_mu`` like the C3BF.
 
 Singular point: at ``p = 0`` the range is floored at 1 mm and the direction taken
-as straight down. The formula is defined inside the collision sphere, where it is
-negative; such rows are flagged ``violated``.
+as straight down (east in the cylinder geometry). The formula is defined inside
+the collision sphere, where it is negative; such rows are flagged ``violated``.
 """
-
-import math
 
 import numpy as np
 
-from rta.barriers.c3bf import CollisionCone
-from rta.barriers.relative import ObjectState
+from rta.barriers.obstacles import BarrierValue, ObstacleFamily
+from rta.barriers.relative import row_dot, unit_direction
 
 __all__ = ["closing_value", "MolnarBarrier"]
 
-_MIN_RANGE_M = 1e-3
-
 
 def closing_value(
-    p: np.ndarray, v: np.ndarray, r: float, lookahead_s: float
-) -> tuple[float, np.ndarray, np.ndarray, bool]:
-    """Molnar's barrier (m) and its gradients in ``p`` (per m) and ``v`` (s).
+    p: np.ndarray,
+    v: np.ndarray,
+    r: np.ndarray | float,
+    lookahead_s: float,
+    horizontal: np.ndarray | None = None,
+) -> BarrierValue:
+    """Molnar's barrier (m) per row and its gradients in ``p`` (per m) and ``v`` (s).
 
-    Returns ``h, dh_dp, dh_dv, inside`` like :func:`rta.barriers.c3bf.cone_value`.
+    Shapes and the returned ``h, dh_dp, dh_dv, inside`` as in
+    :func:`rta.barriers.c3bf.cone_value`.
     """
-    distance = math.sqrt(float(p @ p))
-    if distance < _MIN_RANGE_M:
-        p = np.zeros_like(p)
-        p[-1] = _MIN_RANGE_M
-        distance = _MIN_RANGE_M
-    unit = p / distance
-    rate = float(unit @ v)
+    unit, distance = unit_direction(p, horizontal)
+    rate = row_dot(unit, v)
     h = distance - r + lookahead_s * rate
-    dh_dp = unit + lookahead_s * (v - rate * unit) / distance
+    dh_dp = unit + lookahead_s * (v - rate[:, None] * unit) / distance[:, None]
     dh_dv = lookahead_s * unit
     return h, dh_dp, dh_dv, distance <= r
 
 
-class MolnarBarrier(CollisionCone):
-    """Molnar et al.'s range-plus-range-rate barrier against one object."""
+class MolnarBarrier(ObstacleFamily):
+    """Molnar et al.'s range-plus-range-rate barrier, ``T = lookahead_s`` seconds."""
 
     family = "molnar"
 
-    def __init__(self, obj: ObjectState, lookahead_s: float) -> None:
-        super().__init__(obj)
+    def __init__(self, lookahead_s: float) -> None:
         self.lookahead_s = lookahead_s
 
     def value(
-        self, p: np.ndarray, v: np.ndarray, r: float
-    ) -> tuple[float, np.ndarray, np.ndarray, bool]:
-        """Molnar's formula in place of the collision cone."""
-        return closing_value(p, v, r, self.lookahead_s)
+        self, p: np.ndarray, v: np.ndarray, r: np.ndarray, horizontal: np.ndarray
+    ) -> BarrierValue:
+        """:func:`closing_value` with this barrier's look-ahead."""
+        return closing_value(p, v, r, self.lookahead_s, horizontal)

@@ -12,11 +12,14 @@ which the naive cone cannot.
 
 import numpy as np
 
-from rta.barriers.base import AircraftKinematics, BarrierRow
+from rta.barriers.base import AircraftKinematics, RowBlock
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.solve import StepSolution, solve_cbf_qp
 
 __all__ = ["SafeYawRate"]
+
+_SPEED_ROW_NAMES = ("speed-min", "speed-max")
+_SPEED_LG = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
 
 
 class SafeYawRate:
@@ -56,23 +59,32 @@ class SafeYawRate:
         self._solver = PiqpDense()
 
     def solve(
-        self,
-        aircraft: AircraftKinematics,
-        kinematic_rows: list[BarrierRow],
-        w_des: np.ndarray,
+        self, aircraft: AircraftKinematics, kinematic_rows: RowBlock, w_des: np.ndarray
     ) -> StepSolution:
         """Filter ``w_des = [A_T, Q, R_d]`` through the obstacles' kinematic rows.
 
         ``result.u[2]`` is ``R*`` (rad/s). The rows come from
-        :meth:`~rta.barriers.base.ObstacleBarrier.both_rows`.
+        :meth:`~rta.barriers.obstacles.ObstacleEvaluation.kinematic`.
         """
         r_max = aircraft.max_yaw_rate_radps(self.bank_max_rad)
         w_min = np.array([self.accel_mps2[0], self.pitch_rate_radps[0], -r_max])
         w_max = np.array([self.accel_mps2[1], self.pitch_rate_radps[1], r_max])
         V = float(aircraft.x[6])
-        rows = list(kinematic_rows)
-        rows.append(BarrierRow("speed-min", V - self.speed_mps[0], 0.0, np.array([1.0, 0, 0])))
-        rows.append(BarrierRow("speed-max", self.speed_mps[1] - V, 0.0, np.array([-1.0, 0, 0])))
+        speed = RowBlock(
+            _SPEED_ROW_NAMES,
+            np.array([V - self.speed_mps[0], self.speed_mps[1] - V]),
+            np.zeros(2),
+            _SPEED_LG,
+            np.ones(2),
+            np.zeros(2, dtype=bool),
+        )
         return solve_cbf_qp(
-            self._solver, rows, w_des, w_min, w_max, self.weights, self.slack_weight, self.gamma
+            self._solver,
+            RowBlock.concat([kinematic_rows, speed]),
+            w_des,
+            w_min,
+            w_max,
+            self.weights,
+            self.slack_weight,
+            self.gamma,
         )

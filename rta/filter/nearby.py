@@ -8,14 +8,12 @@ are counted as dropped. The traffic test is vectorised over the whole table, so
 the filter's cost grows with nearby traffic, not with all traffic.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from rta.barriers.base import AircraftKinematics
-from rta.barriers.geometry import object_motion
-from rta.barriers.relative import ObjectState
+from rta.barriers.relative import ObjectSet, relative_motion, row_dot
 
 __all__ = ["TrafficSnapshot", "Selection", "select_nearby"]
 
@@ -51,7 +49,7 @@ class TrafficSnapshot:
 class Selection:
     """The objects that enter the QP, soonest in reach first, and how many were cut."""
 
-    objects: list[ObjectState]
+    objects: ObjectSet
     dropped: int
 
 
@@ -59,7 +57,7 @@ def select_nearby(
     aircraft: AircraftKinematics,
     traffic: TrafficSnapshot,
     traffic_radius_m: float,
-    static: list[ObjectState],
+    static: ObjectSet,
     horizon_s: float,
     limit: int,
 ) -> Selection:
@@ -69,35 +67,50 @@ def select_nearby(
     ----------
     traffic_radius_m : float
         Collision radius ``r`` used for every traffic aircraft (m).
-    static : list of ObjectState
+    static : ObjectSet
         Static obstacles from the map, with their collision radii.
     """
-    candidates: list[tuple[float, ObjectState]] = []
+    sets: list[ObjectSet] = []
+    reaches: list[np.ndarray] = []
     if len(traffic):
         p = traffic.position_ned_m - aircraft.position_ned_m
         v = traffic.velocity_ned_mps - aircraft.velocity_ned_mps
-        distance = np.sqrt(np.einsum("ij,ij->i", p, p))
-        closing = np.sqrt(np.einsum("ij,ij->i", v, v))
-        gap = distance - traffic_radius_m
-        reach = gap / np.maximum(closing, _MIN_CLOSING_MPS)
-        for i in np.flatnonzero((gap <= 0.0) | (reach <= horizon_s)):
-            candidates.append(
-                (
-                    float(reach[i]),
-                    ObjectState(
-                        name=f"icao-{int(traffic.icao[i]):06X}",
-                        position_ned_m=traffic.position_ned_m[i],
-                        velocity_ned_mps=traffic.velocity_ned_mps[i],
-                        radius_m=traffic_radius_m,
-                    ),
+        near, reach = _within_reach(p, v, traffic_radius_m, horizon_s)
+        if len(near):
+            reaches.append(reach)
+            sets.append(
+                ObjectSet.spheres(
+                    tuple(f"icao-{icao:06X}" for icao in traffic.icao[near].tolist()),
+                    traffic.position_ned_m[near],
+                    traffic.velocity_ned_mps[near],
+                    np.full(len(near), traffic_radius_m),
                 )
             )
-    for obj in static:
-        motion = object_motion(aircraft, obj)
-        gap = math.sqrt(float(motion.p @ motion.p)) - obj.radius_m
-        reach = gap / max(math.sqrt(float(motion.v @ motion.v)), _MIN_CLOSING_MPS)
-        if gap <= 0.0 or reach <= horizon_s:
-            candidates.append((reach, obj))
-    candidates.sort(key=lambda item: item[0])
-    kept = [obj for _, obj in candidates[:limit]]
-    return Selection(objects=kept, dropped=max(len(candidates) - limit, 0))
+    if len(static):
+        motion = relative_motion(aircraft, static)
+        near, reach = _within_reach(motion.p, motion.v, static.radius_m, horizon_s)
+        if len(near):
+            reaches.append(reach)
+            sets.append(static.take(near))
+    if not sets:
+        return Selection(ObjectSet.of([]), 0)
+    candidates = sets[0] if len(sets) == 1 else ObjectSet.concat(sets)
+    reach = reaches[0] if len(reaches) == 1 else np.concatenate(reaches)
+    if len(reach) == 1 and limit >= 1:
+        return Selection(objects=candidates, dropped=max(1 - limit, 0))
+    order = np.argsort(reach, kind="stable")[:limit]
+    return Selection(objects=candidates.take(order), dropped=max(len(reach) - limit, 0))
+
+
+def _within_reach(
+    p: np.ndarray, v: np.ndarray, radius_m: np.ndarray | float, horizon_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows that can reach their collision sphere within the horizon, and when (s).
+
+    ``gap <= horizon * closing`` is tested without a division over the whole table;
+    the time to reach is computed for the rows that pass only.
+    """
+    gap = np.sqrt(row_dot(p, p)) - radius_m
+    closing = np.maximum(np.sqrt(row_dot(v, v)), _MIN_CLOSING_MPS)
+    near = np.flatnonzero(gap <= horizon_s * closing)
+    return near, gap[near] / closing[near]

@@ -60,32 +60,40 @@ class _SizedSolver:
         self.solver.settings.max_iter = max_iter
         self.solver.settings.preconditioner_iter = 0
         self.upper = np.full(problem.num_rows, np.inf)
-        self.H = np.asfortranarray(problem.H)
-        self.z_min = problem.z_min.copy()
-        self.z_max = problem.z_max.copy()
+        self.hessian_diagonal = problem.H.diagonal().copy()
+        self.box = (problem.z_min[:3].copy(), problem.z_max[:3].copy())
         self.solver.setup(
-            self.H,
+            np.asfortranarray(problem.H),
             problem.c,
             None,
             None,
             np.asfortranarray(problem.G),
             problem.lower,
             self.upper,
-            self.z_min,
-            self.z_max,
+            problem.z_min,
+            problem.z_max,
         )
         self.fresh = True
 
     def solve(self, problem: QPProblem) -> piqp.Status:
+        """Update what changed since the last solve and solve.
+
+        The Hessian is diagonal and the slacks' bounds are always ``[0, inf)``
+        (:func:`rta.filter.qp.build_qp`), so the diagonal and the input box say
+        whether they changed.
+        """
         if self.fresh:
             self.fresh = False
         else:
-            H = None
-            if not (problem.H == self.H).all():
-                self.H = H = np.asfortranarray(problem.H)
-            z_min = z_max = None
-            if not ((problem.z_min == self.z_min).all() and (problem.z_max == self.z_max).all()):
-                self.z_min, self.z_max = z_min, z_max = problem.z_min.copy(), problem.z_max.copy()
+            H = z_min = z_max = None
+            diagonal = problem.H.diagonal()
+            if not (diagonal == self.hessian_diagonal).all():
+                self.hessian_diagonal = diagonal.copy()
+                H = np.asfortranarray(problem.H)
+            lo, hi = problem.z_min[:3], problem.z_max[:3]
+            if not ((lo == self.box[0]).all() and (hi == self.box[1]).all()):
+                self.box = (lo.copy(), hi.copy())
+                z_min, z_max = problem.z_min, problem.z_max
             self.solver.update(
                 P=H,
                 c=problem.c,

@@ -14,15 +14,13 @@ name                       barrier per object           yaw-rate reference ``R*`
 Every filter except ``none`` also keeps the flight-envelope rows.
 """
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 from fixedwing.mission import RTA
-from rta.barriers.base import ObstacleBarrier
 from rta.barriers.c3bf import CollisionCone
 from rta.barriers.molnar import MolnarBarrier
-from rta.barriers.relative import ObjectState
+from rta.barriers.obstacles import ObstacleFamily
 
 __all__ = ["FilterPolicy", "policy_for"]
 
@@ -37,8 +35,8 @@ class FilterPolicy:
     ----------
     name : str
         The filter's name.
-    barrier : callable or None
-        Makes the obstacle barrier for one object; ``None`` means no filtering.
+    barrier : ObstacleFamily or None
+        The obstacle barrier; ``None`` means no filtering.
     yaw_reference : {"none", "safe", "nominal"}
         Where ``R*`` of the backstepping comes from (``"none"``: not backstepped).
     backstep_scale : float
@@ -46,24 +44,23 @@ class FilterPolicy:
     """
 
     name: str
-    barrier: Callable[[ObjectState], ObstacleBarrier] | None
+    barrier: ObstacleFamily | None
     yaw_reference: YawReference
     backstep_scale: float
 
 
 def policy_for(rta: RTA) -> FilterPolicy:
     """The policy of ``rta.filter`` with the scales and look-ahead of ``rta``."""
-
-    def molnar(obj: ObjectState) -> ObstacleBarrier:
-        return MolnarBarrier(obj, rta.molnar_lookahead_s)
-
+    cone = CollisionCone()
     table: dict[str, FilterPolicy] = {
         "none": FilterPolicy("none", None, "none", rta.lambda_),
-        "c3bf": FilterPolicy("c3bf", CollisionCone, "none", rta.lambda_),
-        "c3bf-backstep": FilterPolicy("c3bf-backstep", CollisionCone, "safe", rta.lambda_),
+        "c3bf": FilterPolicy("c3bf", cone, "none", rta.lambda_),
+        "c3bf-backstep": FilterPolicy("c3bf-backstep", cone, "safe", rta.lambda_),
         "c3bf-backstep-nominal": FilterPolicy(
-            "c3bf-backstep-nominal", CollisionCone, "nominal", rta.lambda_
+            "c3bf-backstep-nominal", cone, "nominal", rta.lambda_
         ),
-        "molnar": FilterPolicy("molnar", molnar, "safe", rta.molnar_mu),
+        "molnar": FilterPolicy(
+            "molnar", MolnarBarrier(rta.molnar_lookahead_s), "safe", rta.molnar_mu
+        ),
     }
     return table[rta.filter]

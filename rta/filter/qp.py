@@ -17,73 +17,15 @@ against it.
 """
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from rta.barriers.base import BarrierRow
+from rta.barriers.base import BarrierRow, RowBlock
 
-__all__ = [
-    "RowBlock",
-    "QPProblem",
-    "build_qp",
-    "build_qp_from_block",
-    "row_residuals",
-    "closed_form",
-]
+__all__ = ["QPProblem", "build_qp", "clip_to_box", "row_residuals", "closed_form"]
 
 _TINY_SCALE = 1e-12
-_HUGE = 1e150
-
-
-@dataclass(frozen=True)
-class RowBlock:
-    """The rows of one step as arrays: what the QP and the checks work on.
-
-    Attributes
-    ----------
-    h, Lf : numpy.ndarray, shape (m,)
-        Barrier values and drift terms.
-    Lg : numpy.ndarray, shape (m, 3)
-        Input coefficients.
-    priority : numpy.ndarray, shape (m,)
-        Slack-weight multipliers.
-    """
-
-    h: np.ndarray
-    Lf: np.ndarray
-    Lg: np.ndarray
-    priority: np.ndarray
-
-    @classmethod
-    def from_rows(cls, rows: Sequence[BarrierRow]) -> "RowBlock":
-        """Stack barrier rows."""
-        m = len(rows)
-        if m == 0:
-            return cls(np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0))
-        return cls(
-            np.fromiter((r.h for r in rows), dtype=float, count=m),
-            np.fromiter((r.Lf_h for r in rows), dtype=float, count=m),
-            np.array([r.Lg_h for r in rows], dtype=float).reshape(m, 3),
-            np.fromiter((r.priority for r in rows), dtype=float, count=m),
-        )
-
-    def __len__(self) -> int:
-        return len(self.h)
-
-    def finite(self) -> np.ndarray:
-        """Rows whose every number (and the norm of ``Lg``) is finite, shape (m,)."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            ok = np.isfinite(self.h) & np.isfinite(self.Lf) & np.isfinite(self.priority)
-            ok &= np.isfinite(self.Lg).all(axis=1) & np.isfinite(
-                np.einsum("ij,ij->i", self.Lg, self.Lg)
-            )
-        return ok
-
-    def subset(self, mask: np.ndarray) -> "RowBlock":
-        """The rows where ``mask`` is true."""
-        return RowBlock(self.h[mask], self.Lf[mask], self.Lg[mask], self.priority[mask])
 
 
 @dataclass(frozen=True)
@@ -122,7 +64,7 @@ class QPProblem:
 
 
 def build_qp(
-    rows: Sequence[BarrierRow],
+    block: RowBlock,
     u_des: np.ndarray,
     u_min: np.ndarray,
     u_max: np.ndarray,
@@ -134,8 +76,8 @@ def build_qp(
 
     Parameters
     ----------
-    rows : sequence of BarrierRow
-        One per active barrier, inputs in the same order as ``u_des``.
+    block : RowBlock
+        One row per active barrier, inputs in the same order as ``u_des``.
     u_des : numpy.ndarray, shape (3,)
         Desired input.
     u_min, u_max : numpy.ndarray, shape (3,)
@@ -147,21 +89,6 @@ def build_qp(
     gamma : float
         Class-K gain, ``alpha(h) = gamma h`` (1/s).
     """
-    return build_qp_from_block(
-        RowBlock.from_rows(rows), u_des, u_min, u_max, weights, slack_weight, gamma
-    )
-
-
-def build_qp_from_block(
-    block: RowBlock,
-    u_des: np.ndarray,
-    u_min: np.ndarray,
-    u_max: np.ndarray,
-    weights: np.ndarray,
-    slack_weight: float,
-    gamma: float,
-) -> QPProblem:
-    """:func:`build_qp` on rows already stacked as a :class:`RowBlock`."""
     m = len(block)
     n = 3 + m
     box = math.dist(u_max, u_min)
@@ -183,9 +110,14 @@ def build_qp_from_block(
     return QPProblem(H, c, G, b / scale, z_min, z_max, scale)
 
 
-def row_residuals(rows: Sequence[BarrierRow], u: np.ndarray, gamma: float) -> np.ndarray:
+def clip_to_box(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``u`` clipped to ``[lo, hi]`` elementwise (``np.clip`` without its dispatch cost)."""
+    return np.minimum(np.maximum(u, lo), hi)
+
+
+def row_residuals(block: RowBlock, u: np.ndarray, gamma: float) -> np.ndarray:
     """``L_f h + L_g h u + gamma h`` for each row (units of each ``h`` per second)."""
-    return np.array([row.Lf_h + float(row.Lg_h @ u) + gamma * row.h for row in rows])
+    return block.Lf + block.Lg @ u + gamma * block.h
 
 
 def closed_form(

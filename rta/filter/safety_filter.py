@@ -21,14 +21,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fixedwing.mission import Mission
-from rta.barriers.backstep import Backstepped, YawRateReference
-from rta.barriers.base import AircraftKinematics, BarrierRow
+from rta.barriers.backstep import YawRateReference, backstep
+from rta.barriers.base import AircraftKinematics, BarrierRow, RowBlock
 from rta.barriers.envelope import FlightEnvelope, envelope_rows
-from rta.barriers.relative import ObjectState
+from rta.barriers.relative import ObjectSet, ObjectState
 from rta.filter.kinematic import SafeYawRate
 from rta.filter.nearby import TrafficSnapshot, select_nearby
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.policy import FilterPolicy, policy_for
+from rta.filter.qp import clip_to_box
 from rta.filter.solve import solve_cbf_qp
 
 __all__ = ["FilterSettings", "FilterResult", "SafetyFilter"]
@@ -54,7 +55,7 @@ class FilterSettings:
         The envelope rows' limits.
     traffic_radius_m : float
         Collision radius for ADS-B traffic: assumed traffic radius + own radius + margin.
-    static_objects : list of ObjectState
+    static_objects : ObjectSet
         Map obstacles with their collision radii.
     horizon_s : float
         Look-ahead of :func:`rta.filter.nearby.select_nearby`.
@@ -70,7 +71,7 @@ class FilterSettings:
     gamma: float
     envelope: FlightEnvelope
     traffic_radius_m: float
-    static_objects: list[ObjectState] = field(default_factory=list)
+    static_objects: ObjectSet = field(default_factory=lambda: ObjectSet.of([]))
     horizon_s: float = 60.0
     max_barriers: int = 64
 
@@ -119,7 +120,7 @@ class FilterSettings:
                 altitude_lookahead_s=rta.altitude_lookahead_s,
             ),
             traffic_radius_m=rta.traffic_radius_m + pad,
-            static_objects=static,
+            static_objects=ObjectSet.of(static),
             horizon_s=rta.horizon_s,
             max_barriers=rta.max_barriers,
         )
@@ -135,7 +136,7 @@ class FilterResult:
         Command ``[A_T, P, Q]``: finite, inside the input box.
     u_des : numpy.ndarray, shape (3,)
         The desired command as received.
-    rows : tuple of BarrierRow
+    rows : RowBlock
         Every row that entered the QP (obstacles first, then the envelope).
     slack : numpy.ndarray, shape (m,)
         Relaxation per row (units of its ``h`` per second).
@@ -159,7 +160,7 @@ class FilterResult:
 
     u: np.ndarray
     u_des: np.ndarray
-    rows: tuple[BarrierRow, ...]
+    rows: RowBlock
     slack: np.ndarray
     infeasible: bool
     violated: bool
@@ -173,7 +174,7 @@ class FilterResult:
     @property
     def active_rows(self) -> tuple[BarrierRow, ...]:
         """The binding rows."""
-        return tuple(row for row, b in zip(self.rows, self.binding, strict=True) if b)
+        return tuple(self.rows[i] for i in np.flatnonzero(self.binding))
 
 
 class SafetyFilter:
@@ -231,11 +232,11 @@ class SafetyFilter:
         s = self.settings
         u_des = np.asarray(u_des, dtype=float)
         if s.policy.barrier is None:
-            u = np.clip(u_des, s.u_min, s.u_max)
+            u = clip_to_box(u_des, s.u_min, s.u_max)
             return FilterResult(
                 u,
                 u_des,
-                (),
+                RowBlock.empty(),
                 np.zeros(0),
                 False,
                 False,
@@ -250,38 +251,32 @@ class SafetyFilter:
         selection = select_nearby(
             aircraft, traffic, s.traffic_radius_m, s.static_objects, s.horizon_s, s.max_barriers
         )
-        obstacle_barriers = [s.policy.barrier(obj) for obj in selection.objects]
+        obstacles = s.policy.barrier.evaluate(aircraft, selection.objects)
+        obstacle_rows = obstacles.dynamic()
         reference = None
         solve_time = 0.0
-        if s.policy.yaw_reference == "none":
-            obstacle_rows = [b.row(aircraft) for b in obstacle_barriers]
-        else:
-            pairs = [b.both_rows(aircraft) for b in obstacle_barriers]
-            if s.policy.yaw_reference == "safe" and pairs:
+        if s.policy.yaw_reference != "none":
+            if s.policy.yaw_reference == "safe" and len(selection.objects):
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
-                kinematic = self._kinematic.solve(aircraft, [k for _, k in pairs], w_des)
+                kinematic = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
                 value = float(kinematic.u[2])
                 solve_time += kinematic.solve_time_s
             else:
                 value = float(yaw_rate_des_radps)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
-            obstacle_rows = [
-                Backstepped(b, reference, s.policy.backstep_scale).extend(row, aircraft)
-                for b, (row, _) in zip(obstacle_barriers, pairs, strict=True)
-            ]
-        rows = (*obstacle_rows, *envelope_rows(aircraft, s.envelope))
+            obstacle_rows = backstep(obstacle_rows, reference, s.policy.backstep_scale, aircraft)
+        rows = RowBlock.concat([obstacle_rows, envelope_rows(aircraft, s.envelope)])
         step = solve_cbf_qp(
             self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
         )
-        u_clipped = np.clip(u_des, s.u_min, s.u_max)
         return FilterResult(
             u=step.u,
             u_des=u_des,
             rows=rows,
             slack=step.slack,
             infeasible=step.infeasible,
-            violated=any(row.violated for row in rows),
-            intervened=bool(np.any(step.u != u_clipped)),
+            violated=bool(rows.violated.any()),
+            intervened=step.intervened,
             status=step.status,
             solve_time_s=solve_time + step.solve_time_s,
             yaw_rate_ref_radps=None if reference is None else reference.value_radps,

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rta.filter.qp import QPProblem
+from rta.filter.qp import QPProblem, clip_to_box
 
 __all__ = ["CheckedSolution", "check_solution"]
 
@@ -48,7 +48,7 @@ def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
         return None
     lo, hi = problem.z_min[:3], problem.z_max[:3]
     u = z[:3]
-    clipped = np.clip(u, lo, hi)
+    clipped = clip_to_box(u, lo, hi)
     if (np.abs(u - clipped) > BOUND_TOL * np.maximum(hi - lo, 1.0)).any():
         return None
     slack = np.maximum(z[3:], 0.0)

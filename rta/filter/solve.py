@@ -18,14 +18,13 @@ Shared by the safety filter (inputs ``[A_T, P, Q]``) and the kinematic-level fil
    box; the step is reported as ``"fallback"`` and infeasible.
 """
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from rta.barriers.base import BarrierRow
+from rta.barriers.base import RowBlock
 from rta.filter.piqp_backend import PiqpDense
-from rta.filter.qp import QPProblem, RowBlock, build_qp_from_block
+from rta.filter.qp import QPProblem, build_qp, clip_to_box
 from rta.filter.solution import check_solution
 
 __all__ = ["StepSolution", "solve_cbf_qp"]
@@ -53,6 +52,8 @@ class StepSolution:
     binding : numpy.ndarray, shape (m,), bool
         Rows that hold with equality at ``u`` (within a small tolerance) or are
         relaxed.
+    intervened : bool
+        ``u`` differs from the desired input clipped to the box.
     """
 
     u: np.ndarray
@@ -61,11 +62,12 @@ class StepSolution:
     status: str
     solve_time_s: float
     binding: np.ndarray
+    intervened: bool
 
 
 def solve_cbf_qp(
     solver: PiqpDense,
-    rows: Sequence[BarrierRow],
+    block: RowBlock,
     u_des: np.ndarray,
     u_min: np.ndarray,
     u_max: np.ndarray,
@@ -73,13 +75,12 @@ def solve_cbf_qp(
     slack_weight: float,
     gamma: float,
 ) -> StepSolution:
-    """Filter ``u_des`` through ``rows`` (see the module docstring)."""
-    block = RowBlock.from_rows(rows)
+    """Filter ``u_des`` through the rows of ``block`` (see the module docstring)."""
     m = len(block)
     u_des = np.asarray(u_des, dtype=float)
     if not np.isfinite(u_des).all():
         u_des = np.nan_to_num(u_des, nan=0.0, posinf=0.0, neginf=0.0)
-    u_clipped = np.clip(u_des, u_min, u_max)
+    u_clipped = clip_to_box(u_des, u_min, u_max)
     usable = block.finite()
     if usable.all():
         return _solve_finite(solver, block, u_clipped, u_min, u_max, weights, slack_weight, gamma)
@@ -90,7 +91,9 @@ def solve_cbf_qp(
     slack[usable] = step.slack
     binding = np.ones(m, dtype=bool)
     binding[usable] = step.binding
-    return StepSolution(step.u, slack, True, "fallback", step.solve_time_s, binding)
+    return StepSolution(
+        step.u, slack, True, "fallback", step.solve_time_s, binding, step.intervened
+    )
 
 
 def _solve_finite(
@@ -106,11 +109,14 @@ def _solve_finite(
     """Steps 1-3 of the module docstring, for rows that are all finite."""
     m = len(block)
     margin = block.Lf + gamma * block.h
-    if m == 0 or np.min(margin + block.Lg @ u_clipped) >= 0.0:
-        return StepSolution(u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool))
-    worst = margin + np.minimum(block.Lg * u_min, block.Lg * u_max).sum(axis=1)
+    if m == 0 or (margin + block.Lg @ u_clipped).min() >= 0.0:
+        return StepSolution(
+            u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool), False
+        )
+    # the smallest L_g h u over the box: at its centre, minus |L_g h| times its half-widths
+    worst = margin + block.Lg @ (0.5 * (u_min + u_max)) - np.abs(block.Lg) @ (0.5 * (u_max - u_min))
     can_bind = worst < 0.0
-    problem = build_qp_from_block(
+    problem = build_qp(
         block.subset(can_bind), u_clipped, u_min, u_max, weights, slack_weight, gamma
     )
     solution = solver.solve(problem)
@@ -125,7 +131,8 @@ def _solve_finite(
     slack[can_bind] = slack_bound
     binding = np.zeros(m, dtype=bool)
     binding[can_bind] = problem.G[:, :3] @ u - problem.lower <= _BINDING_TOL
-    return StepSolution(u, slack, infeasible, status, solution.solve_time_s, binding)
+    intervened = bool((u != u_clipped).any())
+    return StepSolution(u, slack, infeasible, status, solution.solve_time_s, binding, intervened)
 
 
 def _alternating_projections(problem: QPProblem, u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -134,11 +141,11 @@ def _alternating_projections(problem: QPProblem, u0: np.ndarray) -> tuple[np.nda
     b = problem.lower
     lo, hi = problem.z_min[:3], problem.z_max[:3]
     norms = np.einsum("ij,ij->i", A, A)
-    u = np.clip(np.nan_to_num(u0), lo, hi)
+    u = clip_to_box(np.nan_to_num(u0), lo, hi)
     for _ in range(_FALLBACK_SWEEPS):
         for i in range(len(b)):
             gap = b[i] - float(A[i] @ u)
             if gap > 0.0 and norms[i] > 0.0 and np.isfinite(gap):
-                u = np.clip(u + A[i] * (gap / norms[i]), lo, hi)
+                u = clip_to_box(u + A[i] * (gap / norms[i]), lo, hi)
     slack = np.maximum(b - A @ u, 0.0) * problem.scale
     return u, np.nan_to_num(slack, nan=np.inf)

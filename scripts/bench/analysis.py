@@ -233,16 +233,14 @@ def _filter_findings(doc: dict) -> list[dict]:
                 glue - 20.0,
                 f"filter step, {tag}",
                 f"`solve_cbf_qp` takes {glue_total:.0f} µs, PIQP {piqp:.0f} of it: "
-                f"{glue:.0f} µs go to stacking `BarrierRow`s into a `RowBlock`, the finite, "
-                f"pass and can-bind tests, two subsets, `build_qp_from_block`, "
-                f"`check_solution` ({check or 0:.0f} µs) and the binding mask: about 20 small "
-                "numpy calls at 1-4 µs each (see the idiom rows). Estimate: a lean pass "
-                "needs ~20 µs.",
-                "Have the barriers write `h`, `L_f h`, `L_g h` straight into preallocated "
-                "arrays of `max_barriers + 8` rows; do the finite, pass and can-bind tests in "
-                "one vectorised expression; fill the bucket's `G`, `h_l` slices in place "
-                "instead of building a `QPProblem` and copying it; check only `u` and the "
-                "binding rows' residuals.",
+                f"{glue:.0f} µs go to the finite, pass and can-bind tests on the step's "
+                f"`RowBlock`, one subset, `build_qp`, `check_solution` ({check or 0:.0f} µs) "
+                "and the binding mask: about 25 small numpy calls at 1-4 µs each (see the "
+                "idiom rows). Estimate: a lean pass needs ~20 µs.",
+                "Keep the rows in one preallocated (max_barriers + 8, 6) array and fill the "
+                "exact-size solver's `G`, `h_l` slices in place instead of building a "
+                "`QPProblem`; check only `u` and the binding rows' residuals; or move the "
+                "glue to compiled code.",
             )
         if s is not None and tag in s["problems"]:
             row = s["problems"][tag]
@@ -279,22 +277,19 @@ def _filter_findings(doc: dict) -> list[dict]:
                     "(above) closes part of the gap.",
                     aside=True,
                 )
-    rows20 = part(parts, "obstacle rows: make barriers + .row (K20)")
-    one = part(parts, "one CollisionCone.row")
-    if rows20 is not None:
+    rows20 = part(parts, "obstacle rows: evaluate + dynamic (K20)")
+    rows1 = part(parts, "obstacle rows: evaluate + dynamic (K1)")
+    if rows20 is not None and rows1 is not None:
         _fix(
             items,
-            "Obstacle rows one object at a time (K20)",
-            rows20 - 30.0,
+            "Obstacle rows (K20)",
+            rows20 - rows1,
             "filter step, K20",
-            f"20 obstacle rows cost {rows20:.0f} µs ({rows20 / 20:.1f} µs each; one "
-            f"`CollisionCone.row` alone {one or 0:.1f} µs): per object an `ObjectState`, a "
-            "`RelativeMotion`, a `BarrierRow`, and ~10 numpy calls on 3-vectors. Estimate: "
-            "the same maths on (K, 3) arrays is ~15 numpy calls, ~30 µs for any K <= 100.",
-            "Vectorise `cone_value`/`dynamic_row` over the K nearby objects: `select_nearby` "
-            "already has `p`, `v` as (N, 3) arrays; index them and compute `h`, `dh/dp`, "
-            "`dh/dv`, `L_f h`, `L_g h` for all rows in one pass (keep the per-object class for "
-            "cylinders and the singular branches, applied by mask).",
+            f"20 obstacle rows cost {rows20:.0f} µs and one {rows1:.0f} µs: the barrier "
+            "families are evaluated on (K, 3) arrays, so what is left is numpy's per-call "
+            "overhead (about 30 calls per evaluation), not work per object.",
+            "Fuse the cone formula into fewer array expressions, or compile it; the "
+            "per-object Python loop is gone.",
         )
     sel = _tagged(parts, "select_nearby", "K1")
     if sel is not None:
@@ -363,7 +358,7 @@ def _filter_findings(doc: dict) -> list[dict]:
                 kin,
                 env,
                 sel,
-                part(parts, "obstacle rows: make barriers + .row (K1)"),
+                rows1,
                 part(parts, "solve_cbf_qp: pass test, build, solve, check (K1)"),
             )
         )
@@ -383,20 +378,19 @@ def _filter_findings(doc: dict) -> list[dict]:
     for nearby in (1, 20):
         back = cases.get(f"c3bf-backstep/N1000/K{nearby}")
         plain = cases.get(f"c3bf/N1000/K{nearby}")
-        kin_row = part(parts, "one CollisionCone.kinematic_row")
+        kin_row = part(parts, "one object: kinematic row of the evaluation")
         if back and plain and kin_row is not None:
             extra = back["step"]["median_us"] - plain["step"]["median_us"]
             _fix(
                 items,
                 f"Backstepping's kinematic-level QP (K{nearby})",
-                min(extra, nearby * kin_row + 40.0),
+                extra - kin_row,
                 f"c3bf-backstep step, K{nearby}",
-                f"`c3bf-backstep` costs {extra:.0f} µs more than `c3bf` at K{nearby}: a second "
-                f"QP (`SafeYawRate`) on kinematic rows that recompute each object's relative "
-                f"motion and cone value ({kin_row:.1f} µs per row). Estimate: sharing the "
-                "per-object value and the QP glue saves up to K x row + ~40 µs.",
-                "Evaluate (h, dh/dp, dh/dv) once per object and derive both the kinematic and "
-                "the dynamic row from it; give the kinematic QP the same lean glue.",
+                f"`c3bf-backstep` costs {extra:.0f} µs more than `c3bf` at K{nearby}: the "
+                f"kinematic rows come from the same evaluation ({kin_row:.1f} µs), the rest "
+                "is the second QP (`SafeYawRate`): its PIQP solve and the same glue as the "
+                "main QP.",
+                "The glue savings of the main QP apply twice; the second solve itself stays.",
             )
     return items
 

@@ -16,7 +16,7 @@ import numpy as np
 from bench.capture import captured_problems
 from bench.scenario import STATE, U_DES, YAW_RATE_DES, bench_mission, snapshot
 from bench.stats import round_robin, summarize
-from rta.barriers.backstep import Backstepped, YawRateReference
+from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.envelope import envelope_rows
 from rta.filter.nearby import select_nearby
@@ -209,7 +209,7 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
             1,
             tag,
         )
-        factories[f"obstacle rows: make barriers + .row ({tag})"] = (
+        factories[f"obstacle rows: evaluate + dynamic ({tag})"] = (
             lambda objects=objects: _obstacle_rows(s.policy.barrier, objects, aircraft),
             1,
             tag,
@@ -248,24 +248,29 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
                 0,
                 tag,
             )
-    one = s.policy.barrier(
-        select_nearby(aircraft, snapshot(1, 1), s.traffic_radius_m, [], s.horizon_s, 64).objects[0]
-    )
-    backstepped = Backstepped(one, YawRateReference(0.01, 0.0), s.policy.backstep_scale)
+    one = select_nearby(
+        aircraft, snapshot(1, 1), s.traffic_radius_m, s.static_objects, s.horizon_s, 64
+    ).objects
+    evaluation = s.policy.barrier.evaluate(aircraft, one)
+    reference = YawRateReference(0.01, 0.0)
     factories["AircraftKinematics.from_state"] = (
         lambda: _bind(AircraftKinematics.from_state, STATE),
         1,
         "",
     )
     factories["envelope rows (all 8)"] = (lambda: _envelope(filt, aircraft), 1, "")
-    factories["one CollisionCone.row"] = (lambda: _bind(one.row, aircraft), 0, "")
-    factories["one Backstepped(CollisionCone).row"] = (
-        lambda: _bind(backstepped.row, aircraft),
+    factories["one object: evaluate + dynamic row"] = (
+        lambda: _obstacle_rows(s.policy.barrier, one, aircraft),
         0,
         "",
     )
-    factories["one CollisionCone.kinematic_row"] = (
-        lambda: _bind(one.kinematic_row, aircraft),
+    factories["one object: backstep the row"] = (
+        lambda: _bind(backstep, evaluation.dynamic(), reference, 1.0, aircraft),
+        0,
+        "",
+    )
+    factories["one object: kinematic row of the evaluation"] = (
+        lambda: evaluation.kinematic,
         0,
         "",
     )
@@ -318,8 +323,5 @@ def _bind(fn: Callable, *args: object) -> Callable[[], object]:
     return lambda: fn(*args)
 
 
-def _obstacle_rows(make, objects, aircraft) -> Callable[[], object]:
-    def call() -> object:
-        return [make(o).row(aircraft) for o in objects]
-
-    return call
+def _obstacle_rows(family, objects, aircraft) -> Callable[[], object]:
+    return lambda: family.evaluate(aircraft, objects).dynamic()

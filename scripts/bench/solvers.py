@@ -20,6 +20,7 @@ import numpy as np
 from bench.capture import captured_problems
 from bench.scenario import STATE, U_DES, YAW_RATE_DES, bench_mission, mild_threat, snapshot
 from bench.stats import ratio, round_robin, summarize
+from rta.barriers.base import RowBlock
 from rta.filter.nearby import TrafficSnapshot
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.qp import QPProblem, build_qp, closed_form, row_residuals
@@ -69,14 +70,22 @@ def problems() -> dict[str, tuple[str, QPProblem, object]]:
     with captured_problems() as seen:
         result = filt.step(_DT_S, STATE, U_DES, YAW_RATE_DES, crossing)
     single = result.rows[0]
-    psi = float(row_residuals([single], U_DES, s.gamma)[0])
+    psi = float(row_residuals(RowBlock.from_rows([single]), U_DES, s.gamma)[0])
     u = closed_form(single, U_DES, s.weights, s.gamma)
     if psi >= 0.0 or np.any(u < s.u_min) or np.any(u > s.u_max):
         raise RuntimeError("the single-barrier geometry no longer gives a bound-free closed form")
     if seen and seen[-1].num_rows == 1:
         out["single"] = ("1 row: crossing intruder (the filter's QP)", seen[-1], single)
     else:
-        one = build_qp([single], U_DES, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma)
+        one = build_qp(
+            RowBlock.from_rows([single]),
+            U_DES,
+            s.u_min,
+            s.u_max,
+            s.weights,
+            s.slack_weight,
+            s.gamma,
+        )
         out["single"] = ("1 row: crossing intruder's row alone", one, single)
     for nearby in (1, 5, 20):
         filt = SafetyFilter.from_mission(bench_mission("c3bf"))

@@ -13,6 +13,11 @@ flight goes on:
   probability, so datagrams sent after it overtake it;
 - ``cut``: drop everything; ``drop_msgids``: drop only these message ids.
 
+:meth:`UdpRelay.schedule` changes faults at a vehicle time: the relay thread applies
+the change before it forwards the first datagram that shows that time, so a window
+starts and ends exactly where the test says however fast the lockstep flight runs
+(a test thread polling the vehicle time would lag by its poll interval).
+
 Bounded: at most :data:`MAX_PENDING` datagrams wait for their time (further ones are
 dropped and counted as ``overflow``); the lists the tap keeps have a maximum length.
 
@@ -91,6 +96,8 @@ class UdpRelay:
         self._decoder.robust_parsing = True
         self._pending: list = []
         self._order = itertools.count()
+        self._scheduled: list = []
+        self._schedule_lock = threading.Lock()
         self._front = self._socket()
         self._back = self._socket()
         self.front_port = self._front.getsockname()[1]
@@ -140,6 +147,21 @@ class UdpRelay:
                 raise RuntimeError("the UDP relay thread failed") from self._error
             time.sleep(0.005)
 
+    def schedule(self, t_s: float, direction: str, **changes: object) -> None:
+        """Set ``changes`` on the :class:`Faults` of ``direction`` at vehicle time ``t_s``."""
+        for key in changes:
+            if not hasattr(self.faults[direction], key):
+                raise TypeError(f"Faults has no field {key!r}")
+        with self._schedule_lock:
+            heapq.heappush(self._scheduled, (t_s, next(self._order), direction, changes))
+
+    def _apply_scheduled(self) -> None:
+        with self._schedule_lock:
+            while self._scheduled and self._scheduled[0][0] <= self.vehicle_time_s:
+                _, _, direction, changes = heapq.heappop(self._scheduled)
+                for key, value in changes.items():
+                    setattr(self.faults[direction], key, value)
+
     def setpoints_between(self, t0_s: float, t1_s: float) -> list[tuple[float, int]]:
         """``(vehicle time when it passed, echoed time_boot_ms)`` of setpoints in [t0, t1]."""
         return [s for s in list(self.setpoints) if t0_s <= s[0] <= t1_s]
@@ -179,6 +201,7 @@ class UdpRelay:
         counters["received"] += 1
         msgid = _msgid(data)
         self._tap(direction, msgid, data)
+        self._apply_scheduled()
         faults = self.faults[direction]
         if faults.cut or (msgid is not None and msgid in faults.drop_msgids):
             counters["dropped_cut"] += 1
