@@ -32,11 +32,17 @@ TRAFFIC = {
     "near": TrafficSnapshot(
         np.array([1]), np.array([[0, 3000, -1001.0]]), np.array([[0, -100, 0.0]])
     ),
+    # twenty aircraft head-on, 2.5-4.4 km ahead, spread over +-95 m laterally and vertically
+    "near20": TrafficSnapshot(
+        np.arange(1, 21),
+        np.array([[10.0 * (i - 10), 2500.0 + 100 * i, -1001.0 + 10 * (i % 5)] for i in range(20)]),
+        np.tile([0.0, -100.0, 0.0], (20, 1)),
+    ),
 }
 
 
 def filter_step(mission, name: str, label: str, samples: int = 4000) -> np.ndarray:
-    """Wall times (us) of SafetyFilter.step with one aircraft far or near, warm-up dropped."""
+    """Wall times (us) of SafetyFilter.step with the traffic of ``label``, warm-up dropped."""
     safety = SafetyFilter.from_mission(mission.with_filter(name))
     times = []
     for i in range(samples):
@@ -66,7 +72,7 @@ def main() -> None:
         for label in TRAFFIC:
             t = filter_step(mission, name, label)
             print(
-                f"filter {name:14s} {label:4s} median {np.median(t):6.1f} us "
+                f"filter {name:14s} {label:6s} median {np.median(t):6.1f} us "
                 f"p99 {np.percentile(t, 99):6.1f} us"
             )
     for name in ("none", "c3bf", "c3bf-backstep"):

@@ -37,6 +37,7 @@ __all__ = [
 ]
 
 _MIN_RANGE_M = 1e-3
+_ONES = {2: np.ones(2), 3: np.ones(3)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -194,7 +195,7 @@ def row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     As a matrix-vector product with ones: a third of ``np.einsum``'s time on (1000, 3).
     """
-    return (a * b) @ np.ones(a.shape[1])
+    return (a * b) @ _ONES[a.shape[1]]
 
 
 def unit_direction(

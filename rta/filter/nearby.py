@@ -18,6 +18,7 @@ from rta.barriers.relative import ObjectSet, relative_motion, row_dot
 __all__ = ["TrafficSnapshot", "Selection", "select_nearby"]
 
 _MIN_CLOSING_MPS = 1e-6
+_NOTHING = ObjectSet.of([])
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,7 @@ def select_nearby(
             reaches.append(reach)
             sets.append(static.take(near))
     if not sets:
-        return Selection(ObjectSet.of([]), 0)
+        return Selection(_NOTHING, 0)
     candidates = sets[0] if len(sets) == 1 else ObjectSet.concat(sets)
     reach = reaches[0] if len(reaches) == 1 else np.concatenate(reaches)
     if len(reach) == 1 and limit >= 1:

@@ -251,12 +251,13 @@ class SafetyFilter:
         selection = select_nearby(
             aircraft, traffic, s.traffic_radius_m, s.static_objects, s.horizon_s, s.max_barriers
         )
-        obstacles = s.policy.barrier.evaluate(aircraft, selection.objects)
-        obstacle_rows = obstacles.dynamic()
+        obstacles = None
+        if len(selection.objects):
+            obstacles = s.policy.barrier.evaluate(aircraft, selection.objects)
         reference = None
         solve_time = 0.0
         if s.policy.yaw_reference != "none":
-            if s.policy.yaw_reference == "safe" and len(selection.objects):
+            if s.policy.yaw_reference == "safe" and obstacles is not None:
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
                 kinematic = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
                 value = float(kinematic.u[2])
@@ -264,8 +265,14 @@ class SafetyFilter:
             else:
                 value = float(yaw_rate_des_radps)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
-            obstacle_rows = backstep(obstacle_rows, reference, s.policy.backstep_scale, aircraft)
-        rows = RowBlock.concat([obstacle_rows, envelope_rows(aircraft, s.envelope)])
+        rows = envelope_rows(aircraft, s.envelope)
+        if obstacles is not None:
+            obstacle_rows = obstacles.dynamic()
+            if reference is not None:
+                obstacle_rows = backstep(
+                    obstacle_rows, reference, s.policy.backstep_scale, aircraft
+                )
+            rows = RowBlock.concat([obstacle_rows, rows])
         step = solve_cbf_qp(
             self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
         )
