@@ -3,21 +3,34 @@
 Each record is an 8-byte big-endian timestamp (microseconds since the Unix epoch)
 followed by the message's frame exactly as sent or received (``msg.get_msgbuf()``,
 signature included). ``pymavlink.mavutil.mavlink_connection(path)``, MAVProxy and
-``mavlogdump.py`` read it. Every write is flushed to the operating system, so a
-killed process leaves a file that is readable up to its last record.
+``mavlogdump.py`` read it.
+
+Records are buffered and handed to the operating system at least every
+``flush_interval_s`` (:data:`FLUSH_INTERVAL_S`, 0.5 s, by default): by the next
+:meth:`TlogWriter.write` after the interval, or by :meth:`TlogWriter.flush_if_due`,
+which a writer's owner calls periodically so that the last records of a quiet link
+do not wait in the buffer. :meth:`TlogWriter.close` (and leaving a ``with`` block)
+writes everything, so a process that stops on SIGINT, SIGTERM or normally loses
+nothing; one that is killed (SIGKILL, power loss) loses at most the records of the
+last interval, and the file stays readable up to its last complete record. A
+flush per record cost a system call per message on the daemon's answer path.
 """
 
 import math
 import os
 import struct
 import time
+from collections.abc import Callable
 from typing import IO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["TlogWriter"]
+__all__ = ["FLUSH_INTERVAL_S", "TlogWriter"]
 
+#: Longest time records wait in the buffer before they go to the operating system (s).
+FLUSH_INTERVAL_S = 0.5
 _TIMESTAMP = struct.Struct(">Q")
+_BUFFER_BYTES = 64 * 1024
 
 
 class TlogWriter:
@@ -29,6 +42,10 @@ class TlogWriter:
         The file; created or truncated (``append=False``) or extended.
     append : bool
         Add to an existing file instead of starting a new one.
+    flush_interval_s : float
+        Longest time a record stays in the buffer (s); 0 flushes every record.
+    clock : callable, optional
+        Monotonic clock (s) for the flush interval; for tests.
 
     Examples
     --------
@@ -37,9 +54,23 @@ class TlogWriter:
     ...         log.write(msg)
     """
 
-    def __init__(self, path: str | os.PathLike, append: bool = False) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        append: bool = False,
+        flush_interval_s: float = FLUSH_INTERVAL_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not (math.isfinite(flush_interval_s) and flush_interval_s >= 0):
+            raise ValueError(f"flush_interval_s must be >= 0 s, got {flush_interval_s!r}")
         self.path = os.fspath(path)
-        self._file: IO[bytes] | None = open(self.path, "ab" if append else "wb")
+        self.flush_interval_s = flush_interval_s
+        self._clock = clock
+        self._file: IO[bytes] | None = open(
+            self.path, "ab" if append else "wb", buffering=_BUFFER_BYTES
+        )
+        self._flushed_at = clock()
+        self._pending = False
         self.records = 0
 
     def __enter__(self) -> "TlogWriter":
@@ -54,7 +85,7 @@ class TlogWriter:
         return self._file is None
 
     def write(self, msg: mavlink2.MAVLink_message, t_unix_s: float | None = None) -> None:
-        """Write one record and flush it.
+        """Write one record (flushed with the buffer once ``flush_interval_s`` has passed).
 
         Parameters
         ----------
@@ -80,8 +111,21 @@ class TlogWriter:
         if not (math.isfinite(t) and t >= 0):
             raise ValueError(f"t_unix_s must be a finite time after 1970, got {t_unix_s!r}")
         self._file.write(_TIMESTAMP.pack(int(t * 1e6)) + bytes(frame))
-        self._file.flush()
         self.records += 1
+        self._pending = True
+        self.flush_if_due()
+
+    def flush_if_due(self) -> None:
+        """Flush if records have waited ``flush_interval_s`` or more since the last flush."""
+        if self._pending and self._clock() - self._flushed_at >= self.flush_interval_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand every buffered record to the operating system now."""
+        if self._file is not None:
+            self._file.flush()
+        self._pending = False
+        self._flushed_at = self._clock()
 
     def close(self) -> None:
         """Flush and close the file; idempotent."""

@@ -5,6 +5,7 @@ Every message here is built by the mock autopilot's own encoders
 the daemon's parts see the integers and float32 values a socket would give them.
 """
 
+import json
 import math
 import time
 from collections import Counter
@@ -512,3 +513,46 @@ def test_the_core_ignores_a_setpoint_from_a_wrong_source(system_id, component_id
     assert core.counters["setpoints_answered"] == 0
     assert core.last_answer is None
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1000)))  # the real one is answered
+
+
+class _Clock:
+    """A monotonic clock the test moves by hand (s)."""
+
+    def __init__(self) -> None:
+        self.now_s = 10.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_intervention_lines_reach_the_disk_within_the_flush_interval(tmp_path):
+    from rta.daemon.logs import InterventionLog
+    from rta.filter.safety_filter import FilterResult
+
+    result = FilterResult(
+        u=np.zeros(3),
+        u_des=np.ones(3),
+        rows=(),
+        slack=np.zeros(0),
+        infeasible=False,
+        violated=False,
+        intervened=True,
+        status="solved",
+        solve_time_s=1e-4,
+        yaw_rate_ref_radps=None,
+        dropped=0,
+        binding=np.zeros(0, dtype=bool),
+    )
+    path = tmp_path / "interventions.jsonl"
+    clock = _Clock()
+    log = InterventionLog(path, flush_interval_s=0.5, clock=clock)
+    log.write(20, result)
+    log.flush_if_due()
+    assert path.read_text() == "", "within the interval the line waits in the buffer"
+    clock.now_s += 0.5
+    log.flush_if_due()
+    assert path.read_text().count("\n") == 1
+    log.write(40, result)
+    log.close()
+    lines = path.read_text().splitlines()
+    assert [json.loads(line)["t_s"] for line in lines] == [0.02, 0.04], "closing writes the rest"

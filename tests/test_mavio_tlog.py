@@ -72,13 +72,46 @@ def test_tlog_record_layout(tmp_path):
     assert data[8:] == bytes(msg.get_msgbuf())
 
 
-def test_tlog_is_readable_before_close(tmp_path, monkeypatch):
+class FakeClock:
+    """A monotonic clock the test moves by hand (s)."""
+
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_tlog_reaches_the_disk_within_the_flush_interval(tmp_path, monkeypatch):
     path = tmp_path / "live.tlog"
-    log = TlogWriter(path)
+    clock = FakeClock()
+    log = TlogWriter(path, flush_interval_s=0.5, clock=clock)
     try:
-        for msg in sent_messages()[:4]:
+        messages = sent_messages()
+        for msg in messages[:4]:
             log.write(msg)
+        log.flush_if_due()
+        assert path.read_bytes() == b"", "within the interval the records wait in the buffer"
+        clock.now_s += 0.5
+        log.flush_if_due()  # what the daemon does on every pass of its loop
         assert len(read_back(path, monkeypatch)) == 4  # as if the process were killed now
+        log.write(messages[4])
+        clock.now_s += 0.6
+        log.write(messages[5])  # a write after the interval flushes too
+        assert len(read_back(path, monkeypatch)) == 6
+        log.write(messages[6])
+    finally:
+        log.close()
+    assert len(read_back(path, monkeypatch)) == 7, "closing writes the rest"
+
+
+def test_tlog_with_no_interval_flushes_every_record(tmp_path, monkeypatch):
+    path = tmp_path / "unbuffered.tlog"
+    log = TlogWriter(path, flush_interval_s=0.0, clock=FakeClock())
+    try:
+        for count, msg in enumerate(sent_messages()[:3], 1):
+            log.write(msg)
+            assert len(read_back(path, monkeypatch)) == count
     finally:
         log.close()
 
@@ -112,3 +145,5 @@ def test_tlog_refuses_bad_input(tmp_path):
     log.close()
     with pytest.raises(ValueError, match="closed"):
         log.write(msg)
+    with pytest.raises(ValueError, match="flush_interval_s"):
+        TlogWriter(tmp_path / "y.tlog", flush_interval_s=-1.0)

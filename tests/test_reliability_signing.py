@@ -173,8 +173,15 @@ def attacked_signed_flight(tmp_path: Path, env: dict | None = None):
         with Injector(pair.port, pair.daemon_port()) as inj:
             attack = Attack(inj, TlogTail(pair.tlog()))
             end = time.monotonic() + 120.0
-            # stop a second before the flight ends: everything sent is then read by both
-            while attack.vehicle_time_s < mission.sim.duration_s - 1.0 and pair.autopilot.alive:
+            # stop a second before the flight ends: everything sent is then read by both. The
+            # daemon's tlog reaches the disk only every 0.5 s (many steps in lockstep); the
+            # autopilot's own telemetry, which reaches us once the keyed stranger is its
+            # peer, says where the flight is now
+            while (
+                max(attack.vehicle_time_s, inj.vehicle_time_ms / 1000.0)
+                < mission.sim.duration_s - 1.0
+                and pair.autopilot.alive
+            ):
                 assert time.monotonic() < end, "the signed flight did not end in 120 s"
                 attack.round()
                 next_round = time.monotonic() + ROUND_S

@@ -2,25 +2,54 @@
 
 Each line holds the vehicle time, the status, the infeasible and violated flags,
 ``u_des`` and ``u`` (``[A_T, P, Q]``, m/s^2 and rad/s), the solver time, ``R*`` and
-the binding barriers with their ``h``. Lines are flushed as written, so a killed
-daemon leaves a complete log up to its last step.
+the binding barriers with their ``h``. Lines are buffered and handed to the
+operating system at least every ``flush_interval_s`` (0.5 s by default, as the
+``.tlog``: by the next line after the interval or by :meth:`InterventionLog.flush_if_due`,
+which the daemon calls on every pass of its loop); :meth:`InterventionLog.close`
+writes the rest. A daemon stopped by SIGINT, SIGTERM or normally loses no line; a
+killed one loses at most the last interval's lines, and every line on disk is whole.
 """
 
 import json
+import math
+import time
+from collections.abc import Callable
 from pathlib import Path
 
+from mavio.tlog import FLUSH_INTERVAL_S
 from rta.filter.safety_filter import FilterResult
 
 __all__ = ["InterventionLog"]
 
 
 class InterventionLog:
-    """Append interventions to ``path`` as JSON lines."""
+    """Append interventions to ``path`` as JSON lines.
 
-    def __init__(self, path: str | Path) -> None:
+    Parameters
+    ----------
+    path : str or Path
+        The file (appended to).
+    flush_interval_s : float
+        Longest time a line stays in the buffer (s); 0 flushes every line.
+    clock : callable, optional
+        Monotonic clock (s) for the flush interval; for tests.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        flush_interval_s: float = FLUSH_INTERVAL_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if not (math.isfinite(flush_interval_s) and flush_interval_s >= 0):
+            raise ValueError(f"flush_interval_s must be >= 0 s, got {flush_interval_s!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.flush_interval_s = flush_interval_s
+        self._clock = clock
         self._file = self.path.open("a", encoding="utf-8")
+        self._flushed_at = clock()
+        self._pending = False
         self.lines = 0
 
     def write(self, time_boot_ms: int, result: FilterResult) -> None:
@@ -38,9 +67,17 @@ class InterventionLog:
             "dropped_objects": result.dropped,
         }
         self._file.write(json.dumps(record) + "\n")
-        self._file.flush()
         self.lines += 1
+        self._pending = True
+        self.flush_if_due()
+
+    def flush_if_due(self) -> None:
+        """Flush if lines have waited ``flush_interval_s`` or more since the last flush."""
+        if self._pending and self._clock() - self._flushed_at >= self.flush_interval_s:
+            self._file.flush()
+            self._pending = False
+            self._flushed_at = self._clock()
 
     def close(self) -> None:
-        """Close the file."""
+        """Write the buffered lines and close the file."""
         self._file.close()

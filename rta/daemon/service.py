@@ -9,7 +9,9 @@ closes the link and the logs.
 
 Logs, when a log directory is given: every message received and sent in a
 ``.tlog`` (readable by pymavlink's ``mavlogdump.py``) and every intervention as a
-JSON line (:mod:`rta.daemon.logs`).
+JSON line (:mod:`rta.daemon.logs`). Both are buffered; every pass of the loop
+flushes whichever has had records waiting for half a second, and stopping closes
+them, so a stop by signal loses nothing and a killed daemon at most the last 0.5 s.
 """
 
 import logging
@@ -143,6 +145,10 @@ class RTADaemon:
             self._interventions.write(answer.setpoint.time_boot_ms, answer.result)
 
     def _periodic(self) -> None:
+        if self._tlog is not None:
+            self._tlog.flush_if_due()
+        if self._interventions is not None:
+            self._interventions.flush_if_due()
         now = time.monotonic()
         if now - self._last_heartbeat >= _HEARTBEAT_PERIOD_S:
             self._last_heartbeat = now
