@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pymap3d
 import pytest
 
 from fixedwing.geodesy import GeodeticOrigin
@@ -51,6 +52,26 @@ def test_ned_to_geodetic_and_back_within_a_millimetre(origin):
         back = origin.to_ned(lat, lon, alt)
         assert back.shape == (3,)
         assert np.linalg.norm(back - point) < 1e-3, (point, back)
+
+
+@pytest.mark.parametrize("origin", ORIGINS)
+def test_ned_to_geodetic_is_pymap3d_to_the_last_places_and_the_same_on_the_wire(origin):
+    for point in POINTS:
+        ours = origin.to_geodetic(point)
+        theirs = pymap3d.ned2geodetic(*point, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        assert ours == pytest.approx([float(v) for v in theirs], rel=0, abs=1e-8), point
+        wire = (round(ours[0] * 1e7), round(ours[1] * 1e7), round(ours[2] * 1000.0))
+        expected = (round(theirs[0] * 1e7), round(theirs[1] * 1e7), round(theirs[2] * 1000.0))
+        assert wire == expected, point
+
+
+def test_ned_to_geodetic_near_the_pole_and_on_the_axis():
+    near_pole = GeodeticOrigin(89.9999, 10.0, 0.0)
+    lat, _, alt = near_pole.to_geodetic(np.array([0.0, 0.0, -50.0]))
+    assert lat == pytest.approx(89.9999, abs=1e-9) and alt == pytest.approx(50.0, abs=1e-6)
+    pole = GeodeticOrigin(90.0, 0.0, 0.0)
+    lat, _, alt = pole.to_geodetic(np.zeros(3))
+    assert lat == pytest.approx(90.0, abs=1e-9) and alt == pytest.approx(0.0, abs=1e-6)
 
 
 @pytest.mark.parametrize("origin", ORIGINS)
