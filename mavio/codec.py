@@ -38,9 +38,11 @@ REJECT_COUNTERS = (
 )
 
 
-def _source_ids(frame: Frame) -> tuple[int, int]:
+def _where(frame: Frame, origin: str) -> str:
+    """The frame's message id, source ids and sender, for a rejection's log line."""
     offset = 5 if frame.version == 2 else 3
-    return frame.data[offset], frame.data[offset + 1]
+    sysid, compid = frame.data[offset], frame.data[offset + 1]
+    return f"message id {frame.msgid} from {sysid}/{compid} at {origin}"
 
 
 class Decoder:
@@ -105,11 +107,9 @@ class Decoder:
 
     def accept(self, frame: Frame, origin: str = "") -> mavlink2.MAVLink_message | None:
         """Apply the signing policy to one frame and decode it; None if refused."""
-        sysid, compid = _source_ids(frame)
-        where = f"message id {frame.msgid} from {sysid}/{compid} at {origin}"
         keyed = self.mav.signing_key_set
         if keyed and not frame.signed:
-            self._reject("unsigned", "%s: not signed", where)
+            self._reject("unsigned", "%s: not signed", _where(frame, origin))
             return None
         self.mav.signature_reject = None
         try:
@@ -117,13 +117,14 @@ class Decoder:
         except mavlink2.MAVError as exc:
             reason = self.mav.signature_reject or "bad_data"
             detail = exc.message if reason == "bad_data" else reason.replace("_", " ")
-            self._reject(reason, "%s: %s", where, detail)
+            self._reject(reason, "%s: %s", _where(frame, origin), detail)
             return None
         except Exception as exc:  # hostile input must never escape: count and go on
+            where = _where(frame, origin)
             self._reject("bad_data", "%s: %s: %s", where, type(exc).__name__, exc)
             return None
         if isinstance(msg, mavlink2.MAVLink_bad_data | mavlink2.MAVLink_unknown):
-            self._reject("bad_data", "%s: undecodable", where)
+            self._reject("bad_data", "%s: undecodable", _where(frame, origin))
             return None
         if frame.signed and not keyed:
             self.counters["rx_signed_unverified"] += 1

@@ -20,6 +20,7 @@ The ``MAV_IGNORE_CRC`` environment switch of pymavlink has no effect here.
 
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -43,9 +44,11 @@ _MESSAGES: dict[int, tuple[int, int]] = {
 }
 
 
-@dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
     """One complete frame whose header, message id, length and CRC are valid.
+
+    A named tuple, not a dataclass: one is made per received message, and a frozen
+    dataclass's constructor costs several times as much.
 
     Attributes
     ----------
@@ -81,8 +84,7 @@ class Reject:
     detail: str
 
 
-@dataclass(frozen=True)
-class _Header:
+class _Header(NamedTuple):
     frame_len: int
     msgid: int
     version: int

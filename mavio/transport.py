@@ -10,7 +10,7 @@ in the shared counters (``rx_error``, ``tx_error``, ...).
 import abc
 import collections
 from collections.abc import Hashable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from mavio.ratelimit import RateLimitedLog
 from mavio.url import EndpointUrl
@@ -18,9 +18,8 @@ from mavio.url import EndpointUrl
 __all__ = ["Chunk", "Transport"]
 
 
-@dataclass(frozen=True)
-class Chunk:
-    """Bytes received in one read.
+class Chunk(NamedTuple):
+    """Bytes received in one read (a named tuple: one is made per datagram).
 
     Attributes
     ----------

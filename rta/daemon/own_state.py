@@ -67,8 +67,9 @@ class OwnState:
 
     def _reset(self) -> None:
         self.latest_vehicle_time_s = -math.inf
-        self._position: tuple[float, np.ndarray] | None = None
-        self._attitude: tuple[float, np.ndarray] | None = None
+        # (vehicle time in s, values): NED position (m), Euler angles (rad)
+        self._position: tuple[float, tuple[float, float, float]] | None = None
+        self._attitude: tuple[float, tuple[float, float, float]] | None = None
         self._airspeed: tuple[float, float] | None = None
         self._jump: tuple[float, int] | None = None
         self._last_on_clock = -math.inf  # wall time of the last message on the clock
@@ -111,11 +112,15 @@ class OwnState:
         return "ok"
 
     def offer(self, msg: mavlink2.MAVLink_message) -> bool:
-        """Take an ATTITUDE, LOCAL_POSITION_NED or VFR_HUD from the autopilot."""
+        """Take an ATTITUDE, LOCAL_POSITION_NED or VFR_HUD from the autopilot.
+
+        The checks are on plain floats: this runs for every telemetry message, where
+        NumPy's per-call overhead on three numbers cost more than the checks.
+        """
         kind = msg.get_type()
         if kind == "ATTITUDE":
-            angles = np.array([msg.roll, msg.pitch, msg.yaw], dtype=float)
-            if not np.all(np.isfinite(angles)):
+            angles = (float(msg.roll), float(msg.pitch), float(msg.yaw))
+            if not all(math.isfinite(v) for v in angles):
                 return self._reject("attitude_non_finite")
             if abs(angles[0]) > math.pi + 1e-6 or abs(angles[1]) > math.pi / 2 + 1e-6:
                 return self._reject("attitude_out_of_range")
@@ -125,10 +130,10 @@ class OwnState:
             self._attitude = (t, angles)
             return True
         if kind == "LOCAL_POSITION_NED":
-            position = np.array([msg.x, msg.y, msg.z], dtype=float)
-            if not np.all(np.isfinite(position)):
+            position = (float(msg.x), float(msg.y), float(msg.z))
+            if not all(math.isfinite(v) for v in position):
                 return self._reject("position_non_finite")
-            if np.max(np.abs(position)) > _MAX_POSITION_M:
+            if max(abs(v) for v in position) > _MAX_POSITION_M:
                 return self._reject("position_out_of_range")
             t = msg.time_boot_ms / 1000.0
             if self._position is not None and t < self._position[0]:
@@ -154,7 +159,7 @@ class OwnState:
         """The held position (m, NED) once the state is complete, else None (cheap)."""
         if self._position is None or self._attitude is None or self._airspeed is None:
             return None
-        return self._position[1]
+        return np.array(self._position[1])
 
     def sample(self, t_s: float) -> StateSample | None:
         """The state for a setpoint at vehicle time ``t_s``, or None if a part is missing."""
@@ -165,5 +170,5 @@ class OwnState:
             self._attitude,
             self._airspeed,
         )
-        x = np.concatenate((position, angles, [airspeed]))
+        x = np.array((*position, *angles, airspeed))
         return StateSample(x=x, age_s=t_s - min(tp, ta, tv))
