@@ -165,10 +165,18 @@ class MockAutopilot:
     # -- steps -------------------------------------------------------------------------------
 
     def _preflight(self) -> None:
-        """Before t = 0, repeat the first step's messages until the RTA answers (bounded)."""
+        """Before t = 0, repeat the first step's messages until the RTA answers (bounded).
+
+        They are sent as soon as there is a peer to send them to: a ``udpin`` link
+        learns its peers from what it hears, so until the RTA's first message they
+        would go nowhere, and waiting out the repeat period after it cost start-up time.
+        """
         deadline = time.monotonic() + self.options.wait_rta_s
         nominal = self.flight.nominal()
         while not self._stop and time.monotonic() < deadline:
+            if not self.link.peers:
+                self._wait_for_peer(min(deadline, time.monotonic() + _PREFLIGHT_REPEAT_S))
+                continue
             self._send_step(nominal, heartbeat_due=True)
             if self._read_until(
                 time.monotonic() + _PREFLIGHT_REPEAT_S, answer_ms=0, stop_at_answer=True
@@ -179,6 +187,12 @@ class MockAutopilot:
             log.warning(
                 "no answer from the RTA after %.1f s: flying own setpoints", self.options.wait_rta_s
             )
+
+    def _wait_for_peer(self, deadline: float) -> None:
+        """Handle input until the link has a peer, or until ``deadline`` (wall clock)."""
+        while not self._stop and not self.link.peers and time.monotonic() < deadline:
+            for msg in self.link.poll(max(deadline - time.monotonic(), 0.0)):
+                self._handle(msg, answer_ms=0)
 
     def _control_step(self, wall_start: float) -> None:
         flight = self.flight
