@@ -18,9 +18,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from fixedwing.thrust import ThrustMap
+from rta.barriers.base import RowBlock
 from rta.daemon.core import RTACore
+from rta.daemon.logs import InterventionLog
 from rta.daemon.own_state import CLOCK_JUMP_SILENCE_S, OwnState
 from rta.daemon.traffic import TrafficTable
+from rta.filter.safety_filter import FilterResult
 from sim_autopilot import telemetry
 from sim_autopilot.offboard import OffboardGate
 
@@ -526,13 +529,10 @@ class _Clock:
 
 
 def test_intervention_lines_reach_the_disk_within_the_flush_interval(tmp_path):
-    from rta.daemon.logs import InterventionLog
-    from rta.filter.safety_filter import FilterResult
-
     result = FilterResult(
         u=np.zeros(3),
         u_des=np.ones(3),
-        rows=(),
+        rows=RowBlock.empty(),
         slack=np.zeros(0),
         infeasible=False,
         violated=False,
