@@ -86,7 +86,17 @@ def targets(doc: dict) -> list[dict]:
         ratios = {
             p: row["cvxpy"]["ratio_to_piqp"] for p, row in s["problems"].items() if "cvxpy" in row
         }
+        cold = {
+            p: row["cvxpy"]["cold_median_us"] / row["piqp_dense"]["cold_median_us"]
+            for p, row in s["problems"].items()
+            if "cvxpy" in row and row["cvxpy"].get("cold_median_us")
+        }
         text = ", ".join(f"{p}: {r:.1f}x" for p, r in ratios.items())
+        if cold:
+            text += " (alternated call by call: " + ", ".join(
+                f"{p}: {r:.1f}x" for p, r in cold.items()
+            )
+            text += ")"
         add("cvxpy", f"cvxpy median / PIQP median: {text}", min(ratios.values()) >= 10.0)
     lat = _data(doc, "latency")
     if lat is None:
@@ -247,21 +257,17 @@ def _filter_findings(doc: dict) -> list[dict]:
             dense = row["piqp_dense"]["median_us"]
             raw = row.get("piqp_raw", {}).get("median_us")
             rows_n = s["problem_info"][tag]["rows"]
-            capacity = 1 << max(rows_n - 1, 0).bit_length()
             if raw is not None:
                 _fix(
                     items,
-                    f"PIQP adapter: padding and full updates ({tag})",
+                    f"PIQP adapter ({tag})",
                     dense - raw,
                     f"filter step, {tag}",
                     f"On the step's own {rows_n}-row QP, `PiqpDense.solve` takes {dense:.0f} µs "
-                    f"and a `piqp.DenseSolver` set up once on the unpadded problem "
-                    f"{raw:.0f} µs: the adapter pads to a {capacity}-row bucket and re-sends "
-                    "every matrix each step.",
-                    "Size solvers exactly (one per row count, set up on first use; at most "
-                    "`max_barriers + 8`, a few kB each) or pad to a multiple of 4 only; pass "
-                    "`update()` only what changed (`G`, `h_l`, `c`; the box and `P` are "
-                    "constant).",
+                    f"and a bare `piqp.DenseSolver`, set up once and updated with every matrix, "
+                    f"{raw:.0f} µs: the adapter's change checks and the copy of the result.",
+                    "Little is left here: one solver per exact size, set up once, updated with "
+                    "what changed.",
                 )
             qp = row.get("quadprog", {}).get("median_us")
             if qp is not None:
@@ -273,8 +279,7 @@ def _filter_findings(doc: dict) -> list[dict]:
                     f"quadprog solves the same QP in {qp:.0f} µs vs {dense:.0f} µs (largest "
                     f"difference in u {row['quadprog']['max_abs_du']:.1e}).",
                     "DESIGN.md section 5 prescribes PIQP, so this is only for the record: a "
-                    "dense active-set solver wins on QPs this small. An exact-size PIQP "
-                    "(above) closes part of the gap.",
+                    "dense active-set solver wins on QPs this small.",
                     aside=True,
                 )
     rows20 = part(parts, "obstacle rows: evaluate + dynamic (K20)")
@@ -297,15 +302,15 @@ def _filter_findings(doc: dict) -> list[dict]:
         _fix(
             items,
             "Nearby selection and the traffic snapshot",
-            sel - 15.0 + (snap or 0.0) * 0.5,
+            sel * 0.3 + (snap or 0.0) * 0.5,
             "filter step / setpoint",
             f"`select_nearby` on 1,000 tracks takes {sel:.0f} µs; the daemon's "
             f"`TrafficTable.snapshot` (allocates fresh (N, 3) arrays) {snap or 0:.0f} µs "
-            "more per setpoint. Estimate: ~15 µs for the selection with squared distances, "
-            "half the snapshot with preallocated buffers.",
-            "Compare squared gaps (no two `sqrt` over N); `np.argpartition` for "
-            "`max_barriers`; build objects only for the kept rows; let the snapshot write "
-            "into arrays owned by the table (predict in place into a preallocated buffer).",
+            "more per setpoint. The scan over the table is two (N, 3) subtractions, two row "
+            "norms and one comparison; objects are built for the kept rows only.",
+            "Expand `|p - o|^2 = |p|^2 - 2 p.o + |o|^2` as matrix-vector products (a third "
+            "less at 5,000 tracks, slower below ~500); let the snapshot write into arrays "
+            "owned by the table (predict in place into a preallocated buffer).",
         )
     kin = part(parts, "AircraftKinematics.from_state")
     if kin is not None:
@@ -314,42 +319,30 @@ def _filter_findings(doc: dict) -> list[dict]:
             "AircraftKinematics.from_state in numpy",
             kin - 8.0,
             "filter step",
-            f"{kin:.0f} µs per step: body axes as a nested-list `np.array`, two 3x3 fills, "
-            "`drift` (7) and `input_matrix` (7x3) rebuilt, ~15 small-array operations at "
-            "~1-4 µs each. Estimate: scalar `math` with one array at the end is ~8 µs.",
-            "Compute sin/cos once and the few products with floats; build the arrays once "
-            "(or keep them preallocated on the filter and fill them).",
+            f"{kin:.0f} µs per step: the body axes, the velocity and the two acceleration "
+            "maps as small-array products, and the model's `drift` (7) and `input_matrix` "
+            "(7x3), of which the envelope needs two rows. Estimate: scalar `math` with one "
+            "array at the end is ~8 µs.",
+            "Compute the few products with floats and build the arrays once; evaluate the "
+            "yaw-rate dynamics only for backstepping filters.",
         )
     env = part(parts, "envelope rows")
-    if env is not None:
-        _fix(
-            items,
-            "Envelope rows as objects",
-            env - 5.0,
-            "filter step",
-            f"{env:.0f} µs for the eight envelope rows (a (8, 3) array, eight `BarrierRow`s). "
-            "Estimate: writing them into the preallocated row block is ~5 µs.",
-            "Write the eight rows into the same preallocated block as the obstacle rows.",
-        )
     row_obj = part(parts, "idiom: BarrierRow(...)")
     tup = part(parts, "idiom: a plain tuple of 6")
     if row_obj is not None and tup is not None:
-        for nearby in (1, 20):
-            objects = 3 * nearby + 8 + 6  # per object 3, the envelope's 8 rows, ~6 results
-            _fix(
-                items,
-                f"Frozen dataclasses on the hot path (K{nearby})",
-                objects * (row_obj - tup),
-                f"filter step, K{nearby}",
-                f"A `BarrierRow` costs {row_obj:.1f} µs to build (frozen: one "
-                f"`object.__setattr__` per field) against {tup:.2f} µs for a tuple; a "
-                f"K{nearby} step builds ~{objects} such objects (`ObjectState`, "
-                "`RelativeMotion`, `BarrierRow` per object, 8 envelope rows, `RowBlock`, "
-                "`QPProblem`, `QPSolution`, `CheckedSolution`, `StepSolution`, `FilterResult`); "
-                "the profiles show `__create_fn__.<locals>.__init__` at 4-7 % self.",
-                "Keep the per-row data in arrays (see the row block above); for the few "
-                "result objects, plain (non-frozen) slotted classes or named tuples.",
-            )
+        objects = 16  # per step, whatever the number of objects (listed below)
+        _fix(
+            items,
+            "Frozen dataclasses on the hot path",
+            objects * (row_obj - tup),
+            "filter step",
+            f"A frozen dataclass costs about {row_obj:.1f} µs to build (one "
+            f"`object.__setattr__` per field) against {tup:.2f} µs for a tuple; a step builds "
+            f"~{objects} (`AircraftKinematics`, `Selection`, `ObjectSet`, `RelativeMotion`, "
+            "`ObstacleEvaluation`, three or four `RowBlock`s, `QPProblem`, `QPSolution`, "
+            "`CheckedSolution`, `StepSolution`, `FilterResult`, ...).",
+            "Plain slotted classes or named tuples for the internal ones.",
+        )
     whole = part(parts, "whole step (K1)")
     if whole is not None:
         known = sum(
@@ -368,11 +361,11 @@ def _filter_findings(doc: dict) -> list[dict]:
             (whole - known) * 0.6,
             "filter step, K1",
             f"The K1 step takes {whole:.0f} µs; the pieces above add up to {known:.0f}: "
-            f"{whole - known:.0f} µs are `np.asarray`/`np.clip`/`np.any` on 3-vectors, the "
-            "`violated` scan over every row, and the `FilterResult`/`StepSolution` dataclasses. "
-            "Estimate: ~60 % of it can go.",
-            "One clip, reuse it; compute `violated` from the row block; slots dataclasses "
-            "(or plain tuples) on the hot path.",
+            f"{whole - known:.0f} µs are the concatenation of the obstacle and envelope "
+            "blocks, the result objects and the calls between the pieces. Estimate: ~60 % "
+            "of it can go.",
+            "Write obstacle and envelope rows into one preallocated block; fewer, plainer "
+            "result objects.",
         )
     cases = f["cases"]
     for nearby in (1, 20):
@@ -408,7 +401,6 @@ def _daemon_findings(doc: dict) -> list[dict]:
     decode = part(pipe, "decode one datagram (mavio Decoder, ATTITUDE)")
     scan = part(pipe, "of which: mavio scan_datagram")
     unpack = part(pipe, "of which: pymavlink MAVLink.decode")
-    tlog = part(pipe, "TlogWriter.write (write + flush)")
     answer = part(pipe, "RTACore.handle(ATTITUDE_TARGET)")
     if decode is not None and scan is not None and unpack is not None:
         overhead = decode - scan - unpack
@@ -419,24 +411,13 @@ def _daemon_findings(doc: dict) -> list[dict]:
             "setpoint (5 datagrams)",
             f"One datagram costs {decode:.0f} µs to decode: framing and CRC {scan:.0f}, "
             f"pymavlink's decode (which checks the CRC again) {unpack:.0f}, and {overhead:.0f} µs "
-            "of Python around them (the `where` f-string built for every accepted frame, the "
-            "`bytearray` copy, a `Chunk` with an origin string per datagram). Each setpoint "
-            "brings 5 datagrams; GLOBAL_POSITION_INT is decoded and logged but never read.",
-            "Build the rejection text only when rejecting; decode by `msgid` with the message "
-            "class's unpacker once the frame's CRC is checked (skip the second CRC); drop "
-            "message ids the daemon does not read right after framing (log the raw frame).",
-        )
-    if tlog is not None:
-        _fix(
-            items,
-            "Telemetry log written and flushed before answering",
-            5 * tlog,
-            "setpoint latency",
-            f"`TlogWriter.write` flushes each record ({tlog:.1f} µs, a `write` system call); the "
-            "service records every received message before handling it, so the answer waits "
-            "for 5 records (4 state messages and the ATTITUDE_TARGET).",
-            "Handle and answer first, then log the batch; buffer the tlog and flush it on a "
-            "timer (e.g. every 0.1 s) or once per poll batch.",
+            "of Python around them (the `bytearray` copy, the frame and chunk tuples, the "
+            "checks). Each setpoint brings 5 datagrams; GLOBAL_POSITION_INT is decoded and "
+            "logged but never read.",
+            "Decode by `msgid` with the message class's unpacker once the frame's CRC is "
+            "checked (skip the second CRC); drop message ids the daemon does not read right "
+            "after framing (log the raw frame). Both touch the hostile-input guarantees: "
+            "re-run the fuzz and signing tests.",
         )
     adsb = sum(
         v or 0.0
@@ -533,8 +514,8 @@ def _ingest_findings(doc: dict) -> list[dict]:
             f"No datagram was lost up to {ing['max_lossless_rate'] or 0:,} msgs/s "
             f"(daemon CPU {100 * (step['peer_cpu_fraction'] or 0):.0f} % at {int(top):,}/s); "
             f"one report costs ~{per_report:.0f} µs end to end (decode, checks and geodesy, "
-            f"tlog), so one core could take ~{1e6 / per_report:,.0f}/s. The setpoint median "
-            f"grew x{step.get('median_vs_lowest_rate') or 1:.2f} from the lowest rate; the "
+            f"buffered tlog), so one core could take ~{1e6 / per_report:,.0f}/s. The setpoint "
+            f"median grew x{step.get('median_vs_lowest_rate') or 1:.2f} from the lowest rate; the "
             "p99 criterion fails at every rate because it fails without ADS-B load too "
             "(section 2).",
             "Fix the latency tail (daemon findings); then the reports below and handling "
@@ -552,18 +533,17 @@ def _ingest_findings(doc: dict) -> list[dict]:
             "The socket's receive buffer",
             0.0,
             "—",
-            f"A UDP socket here holds {held:,} ADS-B-sized datagrams ({buffer['rcvbuf_bytes']:,} "
-            f"bytes of SO_RCVBUF, most of it per-datagram overhead): at {rate:,} msgs/s that is "
-            f"{1000 * held / rate:.0f} ms of stall before the kernel drops reports"
+            f"The daemon's UDP socket holds {held:,} ADS-B-sized datagrams "
+            f"({buffer['rcvbuf_bytes']:,} bytes of SO_RCVBUF granted for the 4 MiB asked): "
+            f"at {rate:,} msgs/s that is {1000 * held / rate:.0f} ms of stall before the "
+            "kernel drops reports"
             + (f" (the first losses came at {min(lossy):,} msgs/s" if lossy else " (")
             + f"; the slowest setpoint answer of the ramp took {worst / 1000:.1f} ms).",
-            "Ask for a larger SO_RCVBUF on the link socket (e.g. 4 MiB; needs "
-            "`net.core.rmem_max` raised on the vehicle) and count `SO_RXQ_OVFL` drops, so that "
-            "a scheduling hiccup costs latency, not reports.",
+            "On the vehicle, raise `net.core.rmem_max` to at least 4 MiB so that the "
+            "daemon gets the buffer it asks for, and count `SO_RXQ_OVFL` drops.",
             lead=True,
         )
     geo = part(pipe, "GeodeticOrigin.to_ned")
-    tlog = part(pipe, "TlogWriter.write (ADS-B record)")
     handle = part(pipe, "RTACore.handle(ADSB_VEHICLE)")
     decode = part(pipe, "decode one datagram (ADSB_VEHICLE)")
     if handle is not None and geo is not None:
@@ -577,15 +557,6 @@ def _ingest_findings(doc: dict) -> list[dict]:
             "geodetic -> ECEF is closed form; precompute the origin's ECEF point and the "
             "ECEF->NED rotation when the origin is set and apply them with `math` (~2 µs, "
             "exact, no approximation).",
-        )
-    if tlog is not None:
-        _fix(
-            items,
-            "A flushed tlog record per report",
-            tlog - 1.0,
-            "ADS-B report",
-            f"{tlog:.1f} µs per report for the write and flush.",
-            "Buffer the tlog (flush on a timer).",
         )
     if decode is not None:
         _fix(
@@ -671,7 +642,6 @@ def _loopback_findings(doc: dict) -> list[dict]:
     lb = sim["loopback"]
     steps = sim["flight_s"] * 50.0
     per_step = (lb["flight"]["median_wall_s"] - lb["startup"]["median_wall_s"]) / (steps - 50)
-    geo = part(pipe, "GeodeticOrigin.to_geodetic")
     _fix(
         items,
         "Process start-up",
@@ -679,21 +649,8 @@ def _loopback_findings(doc: dict) -> list[dict]:
         f"loopback step ({lb['startup']['median_wall_s']:.2f} s per run, spread over the steps)",
         f"A 1 s lockstep flight takes {lb['startup']['median_wall_s']:.2f} s: two interpreters "
         "importing numpy, piqp, pydantic and pymavlink, and the autopilot's pre-flight wait.",
-        "Lazy imports; start the daemon first and the autopilot when the daemon's HEARTBEAT "
-        "is heard; shorten the pre-flight repeat period.",
+        "Lazy imports (the autopilot already sends its first step as soon as it has a peer).",
     )
-    if geo is not None:
-        _fix(
-            items,
-            "Geodesy in the autopilot's telemetry",
-            geo - 5.0,
-            "loopback step",
-            f"Each step costs ~{per_step * 1e6:.0f} µs of round trip; the autopilot's "
-            f"GLOBAL_POSITION_INT and VFR_HUD need `to_geodetic` ({geo:.0f} µs: pymap3d's "
-            "iterative ECEF->geodetic).",
-            "A closed-form inverse (Bowring/Vermeille, exact to micrometres) or the NED->ECEF "
-            "rotation cached at the origin plus one closed-form ECEF->geodetic.",
-        )
     prof = _data(doc, "profile")
     loop = None if prof is None else prof["profiles"].get("loopback (60 s flight, lockstep)")
     if loop and not loop.get("error"):
@@ -715,7 +672,7 @@ def _loopback_findings(doc: dict) -> list[dict]:
             )
             _fix(
                 items,
-                "One datagram per message",
+                "Wake-ups: one datagram per message",
                 0.8 * sum(w for _, w in busy.values()),
                 "loopback step",
                 f"A lockstep step takes ~{per_step * 1e6:.0f} µs: {text} (profile, steady "
@@ -723,9 +680,11 @@ def _loopback_findings(doc: dict) -> list[dict]:
                 "busy, so on a loaded machine these are upper bounds). The autopilot sends "
                 "5-6 datagrams per step; each `sendto` that wakes the peer is a system call "
                 "and a wake-up, and the woken peer can take the CPU from the sender.",
-                "Send a step's messages as one datagram (several MAVLink frames per datagram "
-                "are legal and `scan_datagram` already reads them) from the autopilot, and "
-                "the daemon's replies of one batch likewise.",
+                "Tried twice and reverted, no measurable gain: one datagram per step (several "
+                "frames per datagram are legal and `scan_datagram` reads them), and sending "
+                "each message as soon as it is built. The wake-ups themselves stay; only "
+                "busy-polling (a core per process) would remove them.",
+                aside=True,
             )
     _fix(
         items,

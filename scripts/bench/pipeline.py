@@ -23,6 +23,7 @@ from mavio.codec import Decoder
 from mavio.framing import scan_datagram
 from mavio.signing import SecureMAVLink
 from mavio.tlog import TlogWriter
+from mavio.udp import RECEIVE_BUFFER_BYTES
 from rta.daemon.core import RTACore
 from rta.sim.wire import across_the_wire
 from sim_autopilot import telemetry
@@ -109,7 +110,7 @@ def measure_pipeline(samples: int, warmup: int, gc_setpoints: int | None = None)
                 0,
                 "setpoint",
             ),
-            "TlogWriter.write (write + flush)": (lambda: tlog.write(target), 6, "setpoint"),
+            "TlogWriter.write (buffered)": (lambda: tlog.write(target), 6, "setpoint"),
             "RTACore.handle(ATTITUDE) (own state)": (
                 lambda: core.handle(state[0][1]),
                 3,
@@ -156,7 +157,7 @@ def measure_pipeline(samples: int, warmup: int, gc_setpoints: int | None = None)
                 "sim",
             ),
             "flight.fly (2 RK4 physics steps + metrics)": (fly, 1, "sim"),
-            "GeodeticOrigin.to_geodetic (pymap3d; autopilot, per step)": (
+            "GeodeticOrigin.to_geodetic (autopilot, per step)": (
                 lambda: origin.to_geodetic(STATE[0:3]),
                 1,
                 "autopilot",
@@ -243,14 +244,18 @@ def _gc_pauses(core: RTACore, state, target, adsb, setpoints: int) -> dict:
 
 
 def udp_buffer_capacity(size: int, burst: int = 20_000) -> dict:
-    """How many ``size``-byte datagrams a fresh UDP socket holds before the kernel drops.
+    """How many ``size``-byte datagrams the daemon's UDP socket holds before the kernel drops.
 
-    Sends ``burst`` datagrams on loopback to a socket nobody reads, then counts what
-    arrived: the number of reports a daemon can fall behind by without losing any.
+    The socket asks for the receive buffer the daemon's endpoint asks for
+    (:data:`mavio.udp.RECEIVE_BUFFER_BYTES`; the kernel grants at most
+    ``net.core.rmem_max``). Sends ``burst`` datagrams on loopback to it while nobody
+    reads, then counts what arrived: the number of reports a daemon can fall behind by
+    without losing any.
     """
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
+        rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         rx.bind(("127.0.0.1", 0))
         rx.setblocking(False)
         address = rx.getsockname()

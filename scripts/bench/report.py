@@ -290,10 +290,14 @@ def _filter(d: dict) -> str:
 def _solvers(d: dict) -> str:
     text = [
         "Exactly the QPs the filter hands to PIQP (captured from `c3bf` steps), solved by each "
-        f"solver in its own input format, all interleaved, {d['samples']} samples each. "
-        "*×PIQP*: median over PIQP-as-used's median; *max |Δu|*, *max |Δz|*: largest "
-        "difference to PIQP's solution in the input (`[A_T, P, Q]`) and in all variables "
-        "(slacks in scaled units).",
+        f"solver in its own input format, {d['samples']} samples each, in blocks of "
+        f"{d.get('block', 1)} consecutive solves per solver, the solvers rotated each round "
+        "(as the filter calls PIQP: once per step, with its own work in between). *×PIQP*: "
+        "median over PIQP-as-used's median; *max |Δu|*, *max |Δz|*: largest difference to "
+        "PIQP's solution in the input (`[A_T, P, Q]`) and in all variables (slacks in scaled "
+        "units); *cold median*: the same solves alternated call by call "
+        f"({d.get('cold_samples', '?')} each), so that every call follows the other solvers' "
+        "calls and finds the caches they left (cvxpy's millisecond of Python in particular).",
         "",
     ]
     for p, row in d["problems"].items():
@@ -309,14 +313,16 @@ def _solvers(d: dict) -> str:
                     _n(e["median_us"], 1),
                     _n(e["p99_us"], 1),
                     _n(e["ratio_to_piqp"], 2),
+                    _n(e.get("cold_median_us"), 1),
                     _e(e["max_abs_du"]),
                     _e(e["max_abs_dz"]),
                 ]
             )
+        header = ["solver", "median µs", "p99 µs", "×PIQP", "cold median µs"]
         text += [
             f"**`{p}`: {info['label']}**",
             "",
-            table(["solver", "median µs", "p99 µs", "×PIQP", "max |Δu|", "max |Δz|"], rows),
+            table([*header, "max |Δu|", "max |Δz|"], rows),
             "",
         ]
     text.append("What one timed call contains:")
@@ -655,7 +661,8 @@ def _where(doc: dict) -> str:
         "fixes ranked by the time they would save, estimated from the component timings of "
         "this run (sections 1 and the pipeline table) — the arithmetic is in each line. "
         "The estimates overlap (vectorising the rows, say, also removes most of the object "
-        "churn), so they do not add up. Nothing here is implemented.",
+        "churn), so they do not add up. What has been done already is in "
+        "`docs/optimisation.md`; what is listed here is open.",
     ]
     for group, items in groups.items():
         text += ["", f"### {_GROUP_TITLES[group]}", ""]

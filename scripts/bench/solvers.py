@@ -8,6 +8,15 @@ fixable inside the box) on which the seed paper's closed form
 row bounds and box, in its own input format; what each timed call contains is in
 :data:`SOLVER_NOTES`. Optional solvers that are not installed are skipped and named
 in the report. Agreement is the largest difference to PIQP's solution.
+
+Timing: every solver runs :data:`BLOCK` consecutive solves per round, the solvers
+rotated each round (:func:`bench.stats.round_robin`), as the filter calls PIQP once
+per step with only its own work in between. Alternating solver by solver, call by
+call, puts a cvxpy call (a millisecond of Python touching megabytes) before every
+other solver's call and measures the caches it leaves cold: PIQP's median on the
+same QP then more than doubles, against what the filter's own timing of the solve
+shows in a real step (section 1). Those call-by-call medians are kept as
+``cold_median_us`` and reported next to the tables.
 """
 
 import importlib.util
@@ -26,15 +35,17 @@ from rta.filter.piqp_backend import PiqpDense
 from rta.filter.qp import QPProblem, build_qp, closed_form, row_residuals
 from rta.filter.safety_filter import SafetyFilter
 
-__all__ = ["SOLVER_NOTES", "OPTIONAL", "problems", "measure_solvers"]
+__all__ = ["BLOCK", "SOLVER_NOTES", "OPTIONAL", "problems", "measure_solvers"]
 
 _DT_S = 0.02
+#: Consecutive solves of one solver per round.
+BLOCK = 25
 
 #: What one timed call of each solver contains.
 SOLVER_NOTES = {
     "closed_form": "seed paper eq. CBF-QP, one row, no bounds (the floor)",
-    "piqp_dense": "PiqpDense.solve as the filter uses it: copy into the padded, set-up "
-    "solver of the next power-of-two capacity, update, solve, copy x",
+    "piqp_dense": "PiqpDense.solve as the filter uses it: the solver of this exact size, "
+    "set up once, updated with what changed (c, G, h_l), solve, copy x",
     "piqp_raw": "piqp.DenseSolver set up once on the unpadded problem; update(P, c, G, h_l, "
     "x_l, x_u) + solve (what the adapter costs on top)",
     "quadprog": "stack G and the box into C, quadprog.solve_qp (dense Goldfarb-Idnani)",
@@ -282,7 +293,8 @@ def measure_solvers(samples: int, warmup: int, skip: frozenset[str] = frozenset(
             if qp is not None and qp.solver_stats is not None:
                 backends[solver] = qp.solver_stats.solver_name
                 statuses[pname] = qp.status
-    times = round_robin(calls, samples, warmup)
+    times = round_robin(calls, samples, warmup, block=BLOCK)
+    cold = round_robin(calls, max(samples // 5, 1), 0)
     table: dict[str, dict] = {}
     for key, ns in times.items():
         pname, solver = key.split("|")
@@ -292,6 +304,7 @@ def measure_solvers(samples: int, warmup: int, skip: frozenset[str] = frozenset(
         dz = float(np.max(np.abs(z - reference))) if z.shape == reference.shape else None
         table.setdefault(pname, {})[solver] = {
             **summarize(ns),
+            "cold_median_us": summarize(cold[key])["median_us"],
             "max_abs_du": du,
             "max_abs_dz": dz,
         }
@@ -301,6 +314,8 @@ def measure_solvers(samples: int, warmup: int, skip: frozenset[str] = frozenset(
             entry["ratio_to_piqp"] = ratio(entry["median_us"], base)
     return {
         "samples": samples,
+        "block": BLOCK,
+        "cold_samples": max(samples // 5, 1),
         "warmup": warmup,
         "solvers": ["closed_form", *solvers],
         "skipped": missing,

@@ -1,9 +1,10 @@
 """Timing primitives: interleaved (round-robin) sampling and distribution summaries.
 
 The machines these benchmarks run on are shared and noisy, so variants that are
-compared with each other are timed *interleaved*: one sample of every variant per
-round, the order rotated each round, so that a burst of machine noise hits all
-variants alike. Every sample is one call timed with :func:`time.perf_counter_ns`.
+compared with each other are timed *interleaved*: one sample (or one block of
+consecutive samples) of every variant per round, the order rotated each round, so
+that a burst of machine noise hits all variants alike. Every sample is one call
+timed with :func:`time.perf_counter_ns`.
 """
 
 import gc
@@ -33,7 +34,7 @@ def summarize(samples_ns: Sequence[int] | np.ndarray) -> dict:
 
 
 def round_robin(
-    variants: Mapping[str, Callable[[], object]], samples: int, warmup: int
+    variants: Mapping[str, Callable[[], object]], samples: int, warmup: int, block: int = 1
 ) -> dict[str, np.ndarray]:
     """Time each variant ``samples`` times, interleaved; returns nanoseconds per variant.
 
@@ -45,6 +46,10 @@ def round_robin(
         Timed calls per variant.
     warmup : int
         Untimed rounds first (solver set-up, caches, lazy imports).
+    block : int
+        Consecutive calls of one variant per round (each timed): 1 alternates call by
+        call, so every call runs after the other variants' calls (cold caches); more
+        lets a variant run as it would in a loop of its own.
     """
     names = list(variants)
     calls = [variants[n] for n in names]
@@ -55,14 +60,15 @@ def round_robin(
     out = np.zeros((len(calls), samples), dtype=np.int64)
     clock = time.perf_counter_ns
     count = len(calls)
-    for i in range(samples):
-        start = i % count
+    for r, first in enumerate(range(0, samples, block)):
+        last = min(first + block, samples)
         for k in range(count):
-            j = (start + k) % count
+            j = (r + k) % count
             call = calls[j]
-            t0 = clock()
-            call()
-            out[j, i] = clock() - t0
+            for i in range(first, last):
+                t0 = clock()
+                call()
+                out[j, i] = clock() - t0
     return {n: out[j] for j, n in enumerate(names)}
 
 
