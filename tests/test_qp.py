@@ -178,6 +178,18 @@ def test_hostile_numbers_never_leave_the_box(bad):
     assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
     if "u_des" not in bad:  # a barrier that cannot be evaluated is never silently ignored
         assert step.infeasible and step.status == "fallback"
+    else:  # a desired input that had to be replaced is reported as changed
+        assert step.intervened
+
+
+def test_a_non_finite_desired_input_counts_as_an_intervention_even_when_the_rows_pass():
+    row = BarrierRow("far", 1e3, 0.0, np.array([1.0, 0.0, 0.0]))
+    u_des = np.array([np.nan, 0.0, 0.0])
+    step = solve_cbf_qp(
+        PiqpDense(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+    )
+    assert step.status == "pass" and np.all(step.u == 0.0)
+    assert step.intervened
 
 
 def test_solver_result_is_copied_not_a_live_view():

@@ -4,8 +4,9 @@ One :meth:`SafetyFilter.step` per setpoint:
 
 1. evaluate the Dubins model at the current state (:class:`AircraftKinematics`);
 2. select the objects within the horizon (:mod:`rta.filter.nearby`);
-3. for backstepping filters, find ``R*`` (the safe kinematic-level filter, or the
-   nominal ``R_d``) and its rate, and wrap each obstacle barrier;
+3. evaluate the obstacle barrier on all of them at once; for backstepping filters,
+   find ``R*`` (the safe kinematic-level filter, or the nominal ``R_d``) and its
+   rate, and backstep the obstacle rows;
 4. add the flight-envelope rows and solve the CBF-QP (:mod:`rta.filter.solve`).
 
 The result is always finite and inside the input box. It is never the unfiltered

@@ -18,7 +18,7 @@ Shared by the safety filter (inputs ``[A_T, P, Q]``) and the kinematic-level fil
    box; the step is reported as ``"fallback"`` and infeasible.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -78,12 +78,15 @@ def solve_cbf_qp(
     """Filter ``u_des`` through the rows of ``block`` (see the module docstring)."""
     m = len(block)
     u_des = np.asarray(u_des, dtype=float)
-    if not np.isfinite(u_des).all():
+    replaced = not np.isfinite(u_des).all()
+    if replaced:
         u_des = np.nan_to_num(u_des, nan=0.0, posinf=0.0, neginf=0.0)
     u_clipped = clip_to_box(u_des, u_min, u_max)
     usable = block.finite()
     if usable.all():
-        return _solve_finite(solver, block, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+        step = _solve_finite(solver, block, u_clipped, u_min, u_max, weights, slack_weight, gamma)
+        # a desired input with non-finite entries was changed, whatever the QP did
+        return replace(step, intervened=True) if replaced else step
     step = _solve_finite(
         solver, block.subset(usable), u_clipped, u_min, u_max, weights, slack_weight, gamma
     )
@@ -92,7 +95,7 @@ def solve_cbf_qp(
     binding = np.ones(m, dtype=bool)
     binding[usable] = step.binding
     return StepSolution(
-        step.u, slack, True, "fallback", step.solve_time_s, binding, step.intervened
+        step.u, slack, True, "fallback", step.solve_time_s, binding, step.intervened or replaced
     )
 
 
