@@ -27,6 +27,8 @@ from sim_autopilot.metrics import write_result
 __all__ = [
     "LoopbackError",
     "LoopbackRun",
+    "autopilot_command",
+    "daemon_command",
     "free_udp_port",
     "loopback_command",
     "run_loopback",
@@ -68,6 +70,37 @@ def write_mission(mission: Mission, path: Path) -> Path:
     return path
 
 
+def daemon_command(config: Path, log_dir: Path) -> list[str]:
+    """The command line of ``rta daemon`` on mission file ``config``, logging into ``log_dir``."""
+    return [
+        sys.executable,
+        "-m",
+        "rta",
+        "daemon",
+        "--config",
+        str(config),
+        "--log-dir",
+        str(log_dir),
+    ]
+
+
+def autopilot_command(
+    config: Path,
+    result: Path,
+    lockstep: bool,
+    speed: float | None = None,
+    trace: Path | None = None,
+) -> list[str]:
+    """The command line of the mock autopilot on ``config``, writing its result to ``result``."""
+    argv = [sys.executable, "-m", "sim_autopilot", "--config", str(config), "--result", str(result)]
+    argv.append("--lockstep" if lockstep else "--no-lockstep")
+    if speed is not None:
+        argv += ["--speed", str(speed)]
+    if trace is not None:
+        argv += ["--trace", str(trace)]
+    return argv
+
+
 def run_loopback(
     mission: Mission,
     work_dir: Path,
@@ -86,30 +119,8 @@ def run_loopback(
     result_path = work_dir / "result.json"
     trace_path = work_dir / "trace.npz" if trace else None
     log_dir = log_dir or work_dir / "logs"
-    autopilot_cmd = [
-        sys.executable,
-        "-m",
-        "sim_autopilot",
-        "--config",
-        str(config),
-        "--result",
-        str(result_path),
-        "--lockstep" if lockstep else "--no-lockstep",
-    ]
-    if speed is not None:
-        autopilot_cmd += ["--speed", str(speed)]
-    if trace_path is not None:
-        autopilot_cmd += ["--trace", str(trace_path)]
-    daemon_cmd = [
-        sys.executable,
-        "-m",
-        "rta",
-        "daemon",
-        "--config",
-        str(config),
-        "--log-dir",
-        str(log_dir),
-    ]
+    autopilot_cmd = autopilot_command(config, result_path, lockstep, speed, trace_path)
+    daemon_cmd = daemon_command(config, log_dir)
     if timeout_s is None:
         pace = 1.0 if lockstep else 1.0 / (speed or 1.0)
         timeout_s = 60.0 + 2.0 * mission.sim.duration_s * pace

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from bench.machine import SCRIPT
 from bench.scenario import bench_mission
-from rta.loopback import free_udp_port, write_mission
+from rta.loopback import daemon_command, free_udp_port, write_mission
 
 __all__ = [
     "LATENCY_CONDITIONS",
@@ -165,16 +165,7 @@ def run_condition(
         log_dir = tmp / "logs"
         log_dir.mkdir()
         if peer == "daemon":
-            peer_cmd = [
-                sys.executable,
-                "-m",
-                "rta",
-                "daemon",
-                "--config",
-                str(config),
-                "--log-dir",
-                str(log_dir),
-            ]
+            peer_cmd = daemon_command(config, log_dir)
         else:
             peer_cmd = [
                 sys.executable,

@@ -13,7 +13,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ import yaml
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import Mission
-from rta.loopback import free_udp_port
+from rta.loopback import autopilot_command, daemon_command, free_udp_port
 
 __all__ = [
     "DaemonStats",
@@ -277,8 +276,7 @@ class LoopbackPair:
     def start_daemon(self, ready_s: float = 30.0) -> Proc:
         """Start one more daemon (its own log file) and wait until its loop runs."""
         n = len(self.daemons) + 1
-        argv = [sys.executable, "-m", "rta", "daemon", "--config", str(self.config)]
-        argv += ["--log-dir", str(self.log_dir / f"daemon-{n}")]
+        argv = daemon_command(self.config, self.log_dir / f"daemon-{n}")
         proc = Proc(f"rta daemon #{n}", argv, self.log_dir / f"daemon-{n}.log", self.cwd, self.env)
         self.daemons.append(proc)
         proc.wait_log(r"RTA daemon \(", ready_s)
@@ -287,11 +285,9 @@ class LoopbackPair:
     def start_autopilot(self, result_path: Path | None = None) -> Proc:
         """Start one more autopilot (its own log file; the result goes to ``result_path``)."""
         n = len(self.autopilots) + 1
-        argv = [sys.executable, "-m", "sim_autopilot", "--config", str(self.config)]
-        argv += ["--result", str(result_path or self.result_path)]
-        argv += ["--lockstep" if self.lockstep else "--no-lockstep"]
-        if self.speed is not None:
-            argv += ["--speed", str(self.speed)]
+        argv = autopilot_command(
+            self.config, result_path or self.result_path, self.lockstep, self.speed
+        )
         argv += ["--wait-rta", str(self.wait_rta_s)]
         proc = Proc(
             f"sim-autopilot #{n}", argv, self.log_dir / f"autopilot-{n}.log", self.cwd, self.env
