@@ -97,8 +97,8 @@ def select_nearby(
         return Selection(_NOTHING, 0)
     candidates = sets[0] if len(sets) == 1 else ObjectSet.concat(sets)
     reach = reaches[0] if len(reaches) == 1 else np.concatenate(reaches)
-    if len(reach) == 1 and limit >= 1:
-        return Selection(objects=candidates, dropped=max(1 - limit, 0))
+    if len(reach) == 1 and limit >= 1:  # nothing to order or cut
+        return Selection(objects=candidates, dropped=0)
     order = np.argsort(reach, kind="stable")[:limit]
     return Selection(objects=candidates.take(order), dropped=max(len(reach) - limit, 0))
 

@@ -59,7 +59,6 @@ class _SizedSolver:
         self.solver = piqp.DenseSolver()
         self.solver.settings.max_iter = max_iter
         self.solver.settings.preconditioner_iter = 0
-        self.upper = np.full(problem.num_rows, np.inf)
         self.hessian_diagonal = problem.H.diagonal().copy()
         self.box = (problem.z_min[:3].copy(), problem.z_max[:3].copy())
         self.solver.setup(
@@ -69,7 +68,7 @@ class _SizedSolver:
             None,
             np.asfortranarray(problem.G),
             problem.lower,
-            self.upper,
+            np.full(problem.num_rows, np.inf),
             problem.z_min,
             problem.z_max,
         )

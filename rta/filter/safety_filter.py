@@ -201,6 +201,7 @@ class SafetyFilter:
             gamma=s.gamma,
         )
         self._last_reference: tuple[float, float] | None = None
+        self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "SafetyFilter":
@@ -298,8 +299,7 @@ class SafetyFilter:
         if last is None or not 0.0 < t_s - last[0] <= _MAX_REFERENCE_GAP_S:
             return 0.0
         rate = (value - last[1]) / (t_s - last[0])
-        s = self.settings
         reachable = abs(aircraft.yaw_rate_drift) + float(
-            np.abs(aircraft.yaw_rate_input) @ np.maximum(np.abs(s.u_min), np.abs(s.u_max))
+            np.abs(aircraft.yaw_rate_input) @ self._largest_input
         )
-        return float(np.clip(rate, -reachable, reachable))
+        return min(max(rate, -reachable), reachable)
