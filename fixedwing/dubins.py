@@ -14,6 +14,7 @@ model is exact.
 """
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -22,8 +23,10 @@ __all__ = [
     "MIN_SPEED_MPS",
     "MIN_COS_PITCH",
     "STATE_SIZE",
+    "StateLike",
     "INPUT_SIZE",
     "body_axes_ned",
+    "body_axes_rows",
     "coordinated_yaw_rate",
     "drift",
     "input_matrix",
@@ -39,6 +42,9 @@ MIN_SPEED_MPS = 1.0
 MIN_COS_PITCH = 1e-3
 STATE_SIZE = 7
 INPUT_SIZE = 3
+
+#: A state as an array or, for scalar code, a list of its seven floats.
+StateLike = np.ndarray | Sequence[float]
 
 
 def _speed_for_division(V: float) -> float:
@@ -63,24 +69,27 @@ def body_axes_ned(phi: float, theta: float, psi: float) -> np.ndarray:
     numpy.ndarray, shape (3, 3)
         ``R_nb``; its columns are the body x, y, z axes expressed in NED.
     """
+    return np.array(body_axes_rows(phi, theta, psi))
+
+
+def body_axes_rows(phi: float, theta: float, psi: float) -> list[list[float]]:
+    """:func:`body_axes_ned` as nested lists of floats (rows of ``R_nb``), for scalar code."""
     sf, cf = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
     sp, cp = math.sin(psi), math.cos(psi)
-    return np.array(
-        [
-            [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-            [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-            [-st, sf * ct, cf * ct],
-        ]
-    )
+    return [
+        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+        [-st, sf * ct, cf * ct],
+    ]
 
 
-def coordinated_yaw_rate(x: np.ndarray) -> float:
+def coordinated_yaw_rate(x: StateLike) -> float:
     """Body yaw rate of a coordinated turn, ``R = g sin(phi) cos(theta) / V`` (rad/s)."""
     return GRAVITY_MPS2 * math.sin(x[3]) * math.cos(x[4]) / _speed_for_division(x[6])
 
 
-def drift(x: np.ndarray) -> np.ndarray:
+def drift(x: StateLike) -> np.ndarray:
     """Drift vector field ``f(x)``, shape (7,), units of the state per second."""
     phi, theta, psi, V = x[3], x[4], x[5], x[6]
     sf, cf = math.sin(phi), math.cos(phi)
@@ -99,7 +108,7 @@ def drift(x: np.ndarray) -> np.ndarray:
     )
 
 
-def input_matrix(x: np.ndarray) -> np.ndarray:
+def input_matrix(x: StateLike) -> np.ndarray:
     """Input matrix ``g(x)``, shape (7, 3), columns for ``A_T``, ``P``, ``Q``."""
     phi, theta = x[3], x[4]
     sf, cf = math.sin(phi), math.cos(phi)
@@ -173,7 +182,7 @@ def acceleration_map(x: np.ndarray) -> np.ndarray:
     return np.column_stack((axes[:, 0], -V * axes[:, 2], V * axes[:, 1]))
 
 
-def yaw_rate_dynamics(x: np.ndarray) -> tuple[float, np.ndarray]:
+def yaw_rate_dynamics(x: StateLike) -> tuple[float, np.ndarray]:
     """Time derivative of the coordinated yaw rate, ``R' = f_R + dR_du . u``.
 
     Differentiating ``R = g sin(phi) cos(theta) / V`` along the model, the pitch-rate

@@ -11,6 +11,7 @@ a block, for logs and tests.
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from itertools import compress
 from typing import NamedTuple
 
 import numpy as np
@@ -18,8 +19,6 @@ import numpy as np
 from fixedwing import dubins
 
 __all__ = ["AircraftKinematics", "BarrierRow", "RowBlock", "MAX_INPUT_COEFFICIENT"]
-
-_MAP_COLUMNS = [0, 2, 1]
 
 #: Largest usable magnitude of an ``L_g h`` entry; beyond it the row's norm could overflow.
 MAX_INPUT_COEFFICIENT = 1e150
@@ -148,7 +147,7 @@ class RowBlock:
     def subset(self, mask: np.ndarray) -> "RowBlock":
         """The rows where the boolean ``mask`` is true."""
         return RowBlock(
-            tuple(self.names[i] for i in np.flatnonzero(mask)),
+            tuple(compress(self.names, mask.tolist())),
             self.h[mask],
             self.Lf[mask],
             self.Lg[mask],
@@ -204,24 +203,30 @@ class AircraftKinematics:
     def from_state(cls, x: np.ndarray) -> "AircraftKinematics":
         """Evaluate the model at state ``x`` (shape (7,))."""
         x = np.array(x, dtype=float)
-        phi, theta, psi, V = x[3:7].tolist()
-        axes = dubins.body_axes_ned(phi, theta, psi)
-        R = dubins.coordinated_yaw_rate(x)
-        f_R, dR_du = dubins.yaw_rate_dynamics(x)
+        state = x.tolist()  # the model on floats: a tenth of the cost on numpy scalars
+        phi, theta, psi, V = state[3:7]
+        (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = dubins.body_axes_rows(phi, theta, psi)
+        R = dubins.coordinated_yaw_rate(state)
+        f_R, dR_du = dubins.yaw_rate_dynamics(state)
+        VR = V * R
         return cls(
             x=x,
             position_ned_m=x[0:3],
-            velocity_ned_mps=V * axes[:, 0],
-            axes_ned=axes,
+            velocity_ned_mps=np.array([V * a11, V * a21, V * a31]),
+            axes_ned=np.array([[a11, a12, a13], [a21, a22, a23], [a31, a32, a33]]),
             yaw_rate_radps=R,
-            accel_drift_mps2=(V * R) * axes[:, 1],
+            accel_drift_mps2=np.array([VR * a12, VR * a22, VR * a32]),
             # columns b1, 0, -V b3 and b1, -V b3, V b2 (body axes b1, b2, b3 in NED)
-            accel_input=axes * np.array([1.0, 0.0, -V]),
-            accel_map=axes[:, _MAP_COLUMNS] * np.array([1.0, -V, V]),
+            accel_input=np.array(
+                [[a11, 0.0, -V * a13], [a21, 0.0, -V * a23], [a31, 0.0, -V * a33]]
+            ),
+            accel_map=np.array(
+                [[a11, -V * a13, V * a12], [a21, -V * a23, V * a22], [a31, -V * a33, V * a32]]
+            ),
             yaw_rate_drift=f_R,
             yaw_rate_input=dR_du,
-            drift=dubins.drift(x),
-            input_matrix=dubins.input_matrix(x),
+            drift=dubins.drift(state),
+            input_matrix=dubins.input_matrix(state),
         )
 
     @property

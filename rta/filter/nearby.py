@@ -9,6 +9,7 @@ the filter's cost grows with nearby traffic, not with all traffic.
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,8 +47,7 @@ class TrafficSnapshot:
         return len(self.icao)
 
 
-@dataclass(frozen=True)
-class Selection:
+class Selection(NamedTuple):
     """The objects that enter the QP, soonest in reach first, and how many were cut."""
 
     objects: ObjectSet

@@ -15,7 +15,7 @@ the same solution to 1e-9.
 """
 
 import time
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import piqp
@@ -27,9 +27,8 @@ __all__ = ["QPSolution", "PiqpDense"]
 _MAX_CACHED_SIZES = 128
 
 
-@dataclass(frozen=True)
-class QPSolution:
-    """What a solve returned, before any check.
+class QPSolution(NamedTuple):
+    """What a solve returned, before any check (a named tuple: one per step).
 
     Attributes
     ----------
@@ -59,8 +58,8 @@ class _SizedSolver:
         self.solver = piqp.DenseSolver()
         self.solver.settings.max_iter = max_iter
         self.solver.settings.preconditioner_iter = 0
-        self.hessian_diagonal = problem.H.diagonal().copy()
-        self.box = (problem.z_min[:3].copy(), problem.z_max[:3].copy())
+        self.hessian_diagonal = problem.H.diagonal().tobytes()
+        self.box = problem.z_min[:3].tobytes() + problem.z_max[:3].tobytes()
         self.solver.setup(
             np.asfortranarray(problem.H),
             problem.c,
@@ -79,19 +78,20 @@ class _SizedSolver:
 
         The Hessian is diagonal and the slacks' bounds are always ``[0, inf)``
         (:func:`rta.filter.qp.build_qp`), so the diagonal and the input box say
-        whether they changed.
+        whether they changed; they are compared as bytes (exact, and a tenth of the
+        cost of array comparisons; a ``-0.0`` for a ``0.0`` only costs an update).
         """
         if self.fresh:
             self.fresh = False
         else:
             H = z_min = z_max = None
-            diagonal = problem.H.diagonal()
-            if not (diagonal == self.hessian_diagonal).all():
-                self.hessian_diagonal = diagonal.copy()
+            diagonal = problem.H.diagonal().tobytes()
+            if diagonal != self.hessian_diagonal:
+                self.hessian_diagonal = diagonal
                 H = np.asfortranarray(problem.H)
-            lo, hi = problem.z_min[:3], problem.z_max[:3]
-            if not ((lo == self.box[0]).all() and (hi == self.box[1]).all()):
-                self.box = (lo.copy(), hi.copy())
+            box = problem.z_min[:3].tobytes() + problem.z_max[:3].tobytes()
+            if box != self.box:
+                self.box = box
                 z_min, z_max = problem.z_min, problem.z_max
             self.solver.update(
                 P=H,

@@ -17,7 +17,7 @@ against it.
 """
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,8 +28,7 @@ __all__ = ["QPProblem", "build_qp", "clip_to_box", "row_residuals", "closed_form
 _TINY_SCALE = 1e-12
 
 
-@dataclass(frozen=True)
-class QPProblem:
+class QPProblem(NamedTuple):
     """``min 1/2 z'Hz + c'z  s.t.  G z >= lower,  z_min <= z <= z_max``.
 
     Attributes
@@ -91,13 +90,15 @@ def build_qp(
     """
     m = len(block)
     n = 3 + m
-    box = math.dist(u_max, u_min)
+    box = math.dist(u_max.tolist(), u_min.tolist())
     b = -(block.Lf + gamma * block.h)
     scale = np.sqrt((block.Lg * block.Lg).sum(axis=1))
     np.maximum(scale, np.abs(b) * (1.0 / box), out=scale)
     np.maximum(scale, _TINY_SCALE, out=scale)
     H = np.zeros((n, n))
-    H.flat[:: n + 1] = [*(2.0 * weights), *(2.0 * slack_weight * block.priority)]
+    diagonal = H.reshape(-1)[:: n + 1]  # a view of H's diagonal
+    diagonal[0:3] = 2.0 * weights
+    diagonal[3:] = (2.0 * slack_weight) * block.priority
     G = np.zeros((m, n))
     G[:, 0:3] = block.Lg / scale[:, None]
     G[:, 3:].flat[:: m + 1] = 1.0
@@ -105,8 +106,9 @@ def build_qp(
     c[0:3] = -2.0 * weights * u_des
     z_min = np.zeros(n)
     z_min[0:3] = u_min
-    z_max = np.full(n, np.inf)
+    z_max = np.empty(n)
     z_max[0:3] = u_max
+    z_max[3:] = np.inf
     return QPProblem(H, c, G, b / scale, z_min, z_max, scale)
 
 

@@ -6,7 +6,7 @@ scaled barrier row with its slack. The slack then tells whether the barrier rows
 could all hold (feasible) or were relaxed (infeasible).
 """
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,8 +19,7 @@ ROW_TOL = 1e-5
 SLACK_TOL = 1e-3
 
 
-@dataclass(frozen=True)
-class CheckedSolution:
+class CheckedSolution(NamedTuple):
     """A verified QP solution.
 
     Attributes
@@ -48,9 +47,12 @@ def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
         return None
     lo, hi = problem.z_min[:3], problem.z_max[:3]
     u = z[:3]
+    # three entries: plain floats cost less than four array operations
+    for value, low, high in zip(u.tolist(), lo.tolist(), hi.tolist(), strict=True):
+        tolerance = BOUND_TOL * max(high - low, 1.0)
+        if value < low - tolerance or value > high + tolerance:
+            return None
     clipped = clip_to_box(u, lo, hi)
-    if (np.abs(u - clipped) > BOUND_TOL * np.maximum(hi - lo, 1.0)).any():
-        return None
     slack = np.maximum(z[3:], 0.0)
     if m and (problem.G[:, :3] @ clipped + slack - problem.lower).min() < -ROW_TOL:
         return None

@@ -18,7 +18,7 @@ Shared by the safety filter (inputs ``[A_T, P, Q]``) and the kinematic-level fil
    box; the step is reported as ``"fallback"`` and infeasible.
 """
 
-from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,8 +33,7 @@ _FALLBACK_SWEEPS = 50
 _BINDING_TOL = 1e-6
 
 
-@dataclass(frozen=True)
-class StepSolution:
+class StepSolution(NamedTuple):
     """The command of one step and how it was obtained.
 
     Attributes
@@ -86,7 +85,7 @@ def solve_cbf_qp(
     if usable.all():
         step = _solve_finite(solver, block, u_clipped, u_min, u_max, weights, slack_weight, gamma)
         # a desired input with non-finite entries was changed, whatever the QP did
-        return replace(step, intervened=True) if replaced else step
+        return step._replace(intervened=True) if replaced else step
     step = _solve_finite(
         solver, block.subset(usable), u_clipped, u_min, u_max, weights, slack_weight, gamma
     )
