@@ -10,6 +10,8 @@ You 2000) written out on floats with the origin's terms computed once: the mock
 autopilot converts its position at every setpoint, and pymap3d's array code took
 about 90 us a point there, against 3 us. It agrees with pymap3d to a few units in
 the last place, so the degE7 and millimetre values MAVLink carries are the same.
+:meth:`GeodeticOrigin.to_ned` is pymap3d's ``geodetic2ned`` written out the same way,
+for the daemon's every ADS-B report (10 us a call through pymap3d, 2 us here).
 """
 
 import math
@@ -80,7 +82,16 @@ class GeodeticOrigin:
 
     def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         """NED position (m), shape (3,), of a geodetic point (deg, deg, m AMSL)."""
-        n, e, d = pymap3d.geodetic2ned(
-            lat_deg, lon_deg, alt_m, self.lat_deg, self.lon_deg, self.alt_m
-        )
-        return np.array([float(n), float(e), float(d)])
+        x0, y0, z0, sin_lat0, cos_lat0, sin_lon0, cos_lon0 = self._ecef_frame
+        # pymap3d's geodetic2ecef and uvw2enu, term for term (north, east, -up)
+        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+        sin_lat, cos_lat = math.sin(lat), math.cos(lat)
+        N = _A**2 / math.hypot(_A * cos_lat, _B * sin_lat)
+        u = (N + alt_m) * cos_lat * math.cos(lon) - x0
+        v = (N + alt_m) * cos_lat * math.sin(lon) - y0
+        w = (N * (_B / _A) ** 2 + alt_m) * sin_lat - z0
+        t = cos_lon0 * u + sin_lon0 * v
+        east = -sin_lon0 * u + cos_lon0 * v
+        up = cos_lat0 * t + sin_lat0 * w
+        north = -sin_lat0 * t + cos_lat0 * w
+        return np.array([north, east, -up])

@@ -75,6 +75,16 @@ def test_ned_to_geodetic_near_the_pole_and_on_the_axis():
 
 
 @pytest.mark.parametrize("origin", ORIGINS)
+def test_geodetic_to_ned_is_pymap3d_to_the_last_places(origin):
+    for point in POINTS:
+        lat, lon, alt = pymap3d.ned2geodetic(*point, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        ours = origin.to_ned(float(lat), float(lon), float(alt))
+        theirs = pymap3d.geodetic2ned(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
+        assert ours.shape == (3,)
+        assert ours.tolist() == pytest.approx([float(v) for v in theirs], rel=0, abs=1e-6), point
+
+
+@pytest.mark.parametrize("origin", ORIGINS)
 def test_geodetic_to_ned_and_back_within_a_millimetre(origin):
     # Geodetic points about 0.15 deg (~17 km north-south) and up to 5 km up.
     rng = np.random.default_rng(7)
