@@ -1,17 +1,18 @@
-"""Local NED frame about a geodetic origin (WGS-84), with pymap3d's formulas.
+"""Local NED frame about a geodetic origin (WGS-84), with pymap3d's formulas on floats.
 
 Altitudes are metres above mean sea level as MAVLink carries them; like most
 autopilots we treat the WGS-84 ellipsoid height and AMSL as the same number (the
 geoid offset cancels because both sides of the wire use this module and the same
 origin).
 
-:meth:`GeodeticOrigin.to_geodetic` is pymap3d's ``ned2geodetic`` (the ECEF step of
-You 2000) written out on floats with the origin's terms computed once: the mock
-autopilot converts its position at every setpoint, and pymap3d's array code took
-about 90 us a point there, against 3 us. It agrees with pymap3d to a few units in
-the last place, so the degE7 and millimetre values MAVLink carries are the same.
-:meth:`GeodeticOrigin.to_ned` is pymap3d's ``geodetic2ned`` written out the same way,
-for the daemon's every ADS-B report (10 us a call through pymap3d, 2 us here).
+Both directions are pymap3d's exact formulas written out term for term on floats,
+with the origin's terms computed once: :meth:`GeodeticOrigin.to_geodetic` is
+``ned2geodetic`` (the ECEF step of You 2000) and :meth:`GeodeticOrigin.to_ned` is
+``geodetic2ned``. The mock autopilot converts its position at every setpoint and the
+daemon every ADS-B report: pymap3d's array code took about 90 us and 10 us a point
+there, against 3 us and 1 us. Tests pin both to pymap3d (a few units in the last
+place, the same degE7 and millimetre values on the wire), so pymap3d is a test
+dependency only and not imported at run time.
 """
 
 import math
@@ -19,14 +20,23 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import pymap3d
 
 __all__ = ["GeodeticOrigin"]
 
-_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
-_A = _WGS84.semimajor_axis  # m
-_B = _WGS84.semiminor_axis  # m
+_A = 6378137.0  # WGS-84 semi-major axis (m)
+_B = 6356752.31424518  # WGS-84 semi-minor axis (m), as pymap3d's ellipsoid has it
 _E = math.sqrt(_A**2 - _B**2)  # linear eccentricity (m)
+
+
+def _geodetic_to_ecef(lat_rad: float, lon_rad: float, alt_m: float) -> tuple[float, float, float]:
+    """ECEF point (m) of a geodetic one: pymap3d's ``geodetic2ecef``."""
+    sin_lat, cos_lat = math.sin(lat_rad), math.cos(lat_rad)
+    N = _A**2 / math.hypot(_A * cos_lat, _B * sin_lat)  # prime-vertical radius of curvature
+    return (
+        (N + alt_m) * cos_lat * math.cos(lon_rad),
+        (N + alt_m) * cos_lat * math.sin(lon_rad),
+        (N * (_B / _A) ** 2 + alt_m) * sin_lat,
+    )
 
 
 @dataclass(frozen=True)
@@ -48,10 +58,9 @@ class GeodeticOrigin:
     @cached_property
     def _ecef_frame(self) -> tuple[float, float, float, float, float, float, float]:
         """The origin in ECEF (m) and the sines and cosines of its latitude and longitude."""
-        x0, y0, z0 = pymap3d.geodetic2ecef(self.lat_deg, self.lon_deg, self.alt_m)
-        lat, lon = np.radians(self.lat_deg), np.radians(self.lon_deg)
-        terms = (x0, y0, z0, np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon))
-        return tuple(float(v) for v in terms)  # type: ignore[return-value]
+        lat, lon = math.radians(self.lat_deg), math.radians(self.lon_deg)
+        x0, y0, z0 = _geodetic_to_ecef(lat, lon, self.alt_m)
+        return x0, y0, z0, math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
 
     def to_geodetic(self, position_ned_m: np.ndarray) -> tuple[float, float, float]:
         """Latitude (deg), longitude (deg) and altitude (m AMSL) of a NED point (m)."""
@@ -83,13 +92,9 @@ class GeodeticOrigin:
     def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         """NED position (m), shape (3,), of a geodetic point (deg, deg, m AMSL)."""
         x0, y0, z0, sin_lat0, cos_lat0, sin_lon0, cos_lon0 = self._ecef_frame
-        # pymap3d's geodetic2ecef and uvw2enu, term for term (north, east, -up)
-        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-        sin_lat, cos_lat = math.sin(lat), math.cos(lat)
-        N = _A**2 / math.hypot(_A * cos_lat, _B * sin_lat)
-        u = (N + alt_m) * cos_lat * math.cos(lon) - x0
-        v = (N + alt_m) * cos_lat * math.sin(lon) - y0
-        w = (N * (_B / _A) ** 2 + alt_m) * sin_lat - z0
+        x, y, z = _geodetic_to_ecef(math.radians(lat_deg), math.radians(lon_deg), alt_m)
+        # pymap3d's uvw2enu, term for term (north, east, -up)
+        u, v, w = x - x0, y - y0, z - z0
         t = cos_lon0 * u + sin_lon0 * v
         east = -sin_lon0 * u + cos_lon0 * v
         up = cos_lat0 * t + sin_lat0 * w
