@@ -543,21 +543,7 @@ def _ingest_findings(doc: dict) -> list[dict]:
             "daemon gets the buffer it asks for, and count `SO_RXQ_OVFL` drops.",
             lead=True,
         )
-    geo = part(pipe, "GeodeticOrigin.to_ned")
-    handle = part(pipe, "RTACore.handle(ADSB_VEHICLE)")
     decode = part(pipe, "decode one datagram (ADSB_VEHICLE)")
-    if handle is not None and geo is not None:
-        _fix(
-            items,
-            "Geodesy per ADS-B report",
-            geo - 2.0,
-            "ADS-B report",
-            f"`GeodeticOrigin.to_ned` (pymap3d, scalar calls through numpy) costs {geo:.0f} µs "
-            f"of the {handle:.0f} µs `RTACore.handle(ADSB_VEHICLE)`.",
-            "geodetic -> ECEF is closed form; precompute the origin's ECEF point and the "
-            "ECEF->NED rotation when the origin is set and apply them with `math` (~2 µs, "
-            "exact, no approximation).",
-        )
     if decode is not None:
         _fix(
             items,

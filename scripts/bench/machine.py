@@ -57,6 +57,9 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
+#: Files the benchmark writes in ``docs/``: not counted as uncommitted changes.
+_REPORT_FILES = ("benchmarks.md", "benchmarks.json", "bench_scaling.png")
+
 def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(
@@ -108,7 +111,9 @@ def command_line() -> str:
 
 def machine_info() -> dict:
     """CPU, cores, OS, Python and package versions, git commit, command, time."""
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    # the report's own files change while it runs (the plot, sections saved as they end)
+    outputs = [f":(exclude)docs/{name}" for name in _REPORT_FILES]
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", ".", *outputs)
     try:
         affinity = len(os.sched_getaffinity(0))
     except AttributeError:

@@ -137,7 +137,7 @@ def measure_pipeline(samples: int, warmup: int, gc_setpoints: int | None = None)
                 1,
                 "adsb",
             ),
-            "GeodeticOrigin.to_ned (pymap3d)": (
+            "GeodeticOrigin.to_ned (floats)": (
                 lambda: origin.to_ned(far_msg.lat / 1e7, far_msg.lon / 1e7, far_msg.altitude / 1e3),
                 1,
                 "adsb",
