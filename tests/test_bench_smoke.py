@@ -8,6 +8,7 @@ nothing beyond the ``dev`` extra.
 
 import json
 import math
+import subprocess
 import sys
 from pathlib import Path
 
@@ -177,3 +178,33 @@ def test_cli_writes_report_json_and_plot(bench, tmp_path):
     assert set(doc["sections"]) == {"scaling"}
     assert doc["sections"]["scaling"]["meta"]["quick"] is True
     assert "## 5. Scaling" in md.read_text()
+
+
+def test_two_trees_are_interleaved_in_one_process():
+    # the repository against itself: every case has both trees' numbers and a ratio
+    repo = SCRIPTS.parent
+    run = subprocess.run(
+        [sys.executable, str(SCRIPTS / "bench_trees.py"), str(repo), str(repo), "--rounds", "3"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    rows = [line for line in run.stdout.splitlines() if "after/before" in line]
+    assert len(rows) == 6, run.stdout
+    for row in rows:
+        assert "before median" in row and "after median" in row
+        assert math.isfinite(float(row.rsplit(" ", 1)[1]))
+
+
+def test_trees_loaded_from_elsewhere_are_refused(tmp_path):
+    # an empty directory has no rta: the script must not silently time the installed one
+    run = subprocess.run(
+        [sys.executable, str(SCRIPTS / "bench_trees.py"), str(tmp_path), "--rounds", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=SCRIPTS.parent,
+    )
+    assert run.returncode != 0
+    assert "rta was imported from" in run.stderr, run.stderr
