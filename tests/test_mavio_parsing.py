@@ -43,8 +43,6 @@ def raw():
         yield s
 
 
-
-
 def test_truncated_datagram_then_a_valid_one(endpoint, raw):
     good = frames(2)
     got = deliver(endpoint, raw, [good[0][:-3], good[1]])

@@ -44,9 +44,18 @@ def test_autopilot_answers_an_origin_request(tmp_path):
         while time.monotonic() < deadline and not (acks and origins):
             client.send(
                 client.mav.command_long_encode(
-                    1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0,
-                    mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 0, 0, 0, 0, 0, 0,
-                )  # fmt: skip
+                    1,
+                    1,
+                    mavlink2.MAV_CMD_REQUEST_MESSAGE,
+                    0,
+                    mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
             )
             for msg in client.poll(0.2):
                 if msg.get_type() == "COMMAND_ACK":

@@ -60,6 +60,7 @@ def _cpu_model() -> str:
 #: Files the benchmark writes in ``docs/``: not counted as uncommitted changes.
 _REPORT_FILES = ("benchmarks.md", "benchmarks.json", "bench_scaling.png")
 
+
 def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(
