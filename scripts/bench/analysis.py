@@ -306,42 +306,43 @@ def _filter_findings(doc: dict) -> list[dict]:
             "filter step / setpoint",
             f"`select_nearby` on 1,000 tracks takes {sel:.0f} µs; the daemon's "
             f"`TrafficTable.snapshot` (allocates fresh (N, 3) arrays) {snap or 0:.0f} µs "
-            "more per setpoint. The scan over the table is two (N, 3) subtractions, two row "
-            "norms and one comparison; objects are built for the kept rows only.",
-            "Expand `|p - o|^2 = |p|^2 - 2 p.o + |o|^2` as matrix-vector products (a third "
-            "less at 5,000 tracks, slower below ~500); let the snapshot write into arrays "
-            "owned by the table (predict in place into a preallocated buffer).",
+            "more per setpoint. The scan over the table is two squared distances (expanded "
+            "into matrix-vector products from 600 tracks on), two square roots and one "
+            "comparison; objects are built for the kept rows only.",
+            "Let the snapshot write into arrays owned by the table (predict in place into a "
+            "preallocated buffer), with the live tracks kept contiguous so that it needs no "
+            "mask over the table's whole capacity.",
         )
     kin = part(parts, "AircraftKinematics.from_state")
     if kin is not None:
         _fix(
             items,
-            "AircraftKinematics.from_state in numpy",
+            "AircraftKinematics.from_state",
             kin - 8.0,
             "filter step",
-            f"{kin:.0f} µs per step: the body axes, the velocity and the two acceleration "
-            "maps as small-array products, and the model's `drift` (7) and `input_matrix` "
-            "(7x3), of which the envelope needs two rows. Estimate: scalar `math` with one "
-            "array at the end is ~8 µs.",
-            "Compute the few products with floats and build the arrays once; evaluate the "
-            "yaw-rate dynamics only for backstepping filters.",
+            f"{kin:.0f} µs per step: the model is evaluated on floats, then seven arrays are "
+            "built (the velocity, the body axes, the two acceleration maps, the model's "
+            "`drift` (7) and `input_matrix` (7x3), of which the envelope needs two rows). "
+            "Estimate: ~8 µs with only the arrays a filter uses.",
+            "Build only what the policy needs (the yaw-rate dynamics and `M` only for "
+            "backstepping filters, the envelope's two rows of `f` and `g` as floats).",
         )
     env = part(parts, "envelope rows")
-    row_obj = part(parts, "idiom: BarrierRow(...)")
+    frozen = part(parts, "idiom: frozen dataclass")
     tup = part(parts, "idiom: a plain tuple of 6")
-    if row_obj is not None and tup is not None:
-        objects = 16  # per step, whatever the number of objects (listed below)
+    if frozen is not None and tup is not None:
+        objects = 9  # per step, whatever the number of objects (listed below)
         _fix(
             items,
             "Frozen dataclasses on the hot path",
-            objects * (row_obj - tup),
+            objects * (frozen - tup),
             "filter step",
-            f"A frozen dataclass costs about {row_obj:.1f} µs to build (one "
-            f"`object.__setattr__` per field) against {tup:.2f} µs for a tuple; a step builds "
-            f"~{objects} (`AircraftKinematics`, `Selection`, `ObjectSet`, `RelativeMotion`, "
-            "`ObstacleEvaluation`, three or four `RowBlock`s, `QPProblem`, `QPSolution`, "
-            "`CheckedSolution`, `StepSolution`, `FilterResult`, ...).",
-            "Plain slotted classes or named tuples for the internal ones.",
+            f"A small frozen dataclass costs about {frozen:.1f} µs to build (one "
+            f"`object.__setattr__` per field) against {tup:.2f} µs for a tuple; a step still "
+            f"builds ~{objects} (`AircraftKinematics`, `ObjectSet`, `RelativeMotion`, "
+            "`ObstacleEvaluation`, three or four `RowBlock`s, `FilterResult`); the QP's "
+            "problem, solution and step results are named tuples already.",
+            "Named tuples or plain slotted classes for the internal ones.",
         )
     whole = part(parts, "whole step (K1)")
     if whole is not None:

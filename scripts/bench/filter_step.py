@@ -284,7 +284,7 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
         "idiom: 3-vector a + b": lambda: v + v,
         "idiom: np.clip(3-vector, lo, hi)": lambda: np.clip(v, -v, v),
         "idiom: frozen dataclass, 2 fields": lambda: YawRateReference(0.01, 0.0),
-        "idiom: BarrierRow(...) (frozen, 6 fields)": lambda: BarrierRow("x", 1.0, 2.0, v),
+        "idiom: BarrierRow(...) (named tuple, 6 fields)": lambda: BarrierRow("x", 1.0, 2.0, v),
         "idiom: a plain tuple of 6": lambda: ("x", 1.0, 2.0, v, False, 1.0),
     }
     for name, call in idioms.items():
