@@ -208,6 +208,80 @@ def test_a_full_table_first_drops_expired_tracks():
     assert table.rejected["evicted_far_track"] == 0
 
 
+def test_expiring_tracks_between_live_ones_keeps_the_live_ones():
+    # the second and the last of 5 go stale together: every live track survives the compaction
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    table = table_at(origin, max_tracks=5, timeout_s=5.0)
+    heard = {ICAO: 4.0, ICAO + 1: 0.0, ICAO + 2: 4.0, ICAO + 3: 4.0, ICAO + 4: 0.0}
+    for i, (icao, t_s) in enumerate(heard.items()):
+        report = adsb([0, 1000 + 100 * i, -150], [0, -10, 0], origin, icao=icao)
+        assert table.offer(report, t_s, None) is None
+    assert table.expire(6.0) == 2
+    snapshot = table.snapshot(6.0)
+    assert sorted(snapshot.icao.tolist()) == [ICAO, ICAO + 2, ICAO + 3]
+    for icao, east in zip(snapshot.icao.tolist(), snapshot.position_ned_m[:, 1], strict=True):
+        i = icao - ICAO
+        assert east == pytest.approx(1000 + 100 * i - 10 * (6.0 - 4.0), abs=0.2)
+
+
+def test_tracks_stay_right_through_a_long_mix_of_reports_expiries_and_evictions():
+    # a reference model (the last report per address) against the table's compacted rows
+    origin = GeodeticOrigin(47.3977, 8.5456, 488.0)
+    own = np.array([0.0, 0.0, -150.0])
+    timeout_s = 3.0
+    table = table_at(origin, max_tracks=6, timeout_s=timeout_s)
+    rng = np.random.default_rng(11)
+    last: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}  # icao -> (stamp, p, v)
+    t_s = 0.0
+    expiries = 0
+    for _ in range(2_000):
+        t_s += float(rng.uniform(0.0, 0.4))
+        if rng.uniform() < 0.03:
+            expired = table.expire(t_s)
+            stale = [icao for icao, (stamp, _, _) in last.items() if t_s - stamp > timeout_s]
+            assert expired == len(stale)
+            for icao in stale:
+                del last[icao]
+            expiries += len(stale)
+            continue
+        icao = ICAO + int(rng.integers(0, 12))
+        position = np.array([*rng.uniform(-3_000.0, 3_000.0, 2), -150.0])
+        velocity = np.array([*rng.uniform(-30.0, 30.0, 2), 0.0])
+        msg = adsb(position, velocity, origin, icao=icao)
+        newcomer_to_a_full_table = icao not in last and len(last) == 6
+        reason = table.offer(msg, t_s, own)
+        if newcomer_to_a_full_table:  # the table first drops what has expired
+            for gone in [i for i, (stamp, _, _) in last.items() if t_s - stamp > timeout_s]:
+                del last[gone]
+                expiries += 1
+        if reason is None:
+            if len(last) == 6 and icao not in last:  # still full: the farthest made room
+                del last[max(last, key=lambda i: np.linalg.norm(last[i][1] - own))]
+            last[icao] = (t_s, *only_row(table, icao, t_s))
+        else:
+            assert reason == "table_full" and icao not in last
+        assert len(table) == len(last)
+        snapshot = table.snapshot(t_s)
+        fresh = {i for i, (stamp, _, _) in last.items() if t_s - stamp <= timeout_s}
+        assert set(snapshot.icao.tolist()) == fresh
+        for i, p, v in zip(
+            snapshot.icao.tolist(), snapshot.position_ned_m, snapshot.velocity_ned_mps, strict=True
+        ):
+            stamp, p0, v0 = last[i]
+            assert np.allclose(p, p0 + (t_s - stamp) * v0, atol=1e-6)
+            assert np.allclose(v, v0, atol=1e-9)
+    # every path was taken: expiries, evictions of the farthest, refusals of a full table
+    assert expiries > 0
+    assert table.rejected["evicted_far_track"] > 0 and table.rejected["table_full"] > 0
+
+
+def only_row(table, icao, t_s):
+    """The stored position and velocity of ``icao`` right after it was offered at ``t_s``."""
+    snapshot = table.snapshot(t_s)
+    (row,) = np.flatnonzero(snapshot.icao == icao)
+    return snapshot.position_ned_m[row].copy(), snapshot.velocity_ned_mps[row].copy()
+
+
 # --------------------------------------------------------------------------------------
 # Traffic table: rejections, counted by reason
 

@@ -16,7 +16,9 @@ push out a nearby intruder). Reports without valid heading or speed are kept as
 tracks with zero velocity in that plane and counted as ``no_velocity``.
 
 Storage is a fixed set of NumPy arrays of ``rta.max_tracks`` rows, so memory is
-bounded and prediction is vectorised over the whole table.
+bounded. The live tracks are kept in the first rows (a track that goes is replaced
+by the last one), so a snapshot and the expiry work on the tracks held, not on the
+table's capacity, and prediction is vectorised over them.
 """
 
 import math
@@ -56,16 +58,15 @@ class TrafficTable:
         self.accepted = 0
         self.peak = 0
         self.degraded: Counter[str] = Counter()
+        # rows [0, len(self)) hold the live tracks; _rows maps an ICAO address to its row
         self._icao = np.zeros(max_tracks, dtype=np.int64)
         self._position = np.zeros((max_tracks, 3))
         self._velocity = np.zeros((max_tracks, 3))
         self._stamp = np.zeros(max_tracks)
-        self._used = np.zeros(max_tracks, dtype=bool)
-        self._slots: dict[int, int] = {}
-        self._free = list(range(max_tracks - 1, -1, -1))
+        self._rows: dict[int, int] = {}
 
     def __len__(self) -> int:
-        return len(self._slots)
+        return len(self._rows)
 
     def set_origin(self, origin: GeodeticOrigin) -> None:
         """Use a (new) NED origin; tracks in the old frame are dropped."""
@@ -75,9 +76,7 @@ class TrafficTable:
 
     def clear(self) -> None:
         """Forget every track."""
-        self._slots.clear()
-        self._used[:] = False
-        self._free = list(range(self.max_tracks - 1, -1, -1))
+        self._rows.clear()
 
     def offer(
         self, msg: mavlink2.MAVLink_message, t_s: float, own_position_ned_m: np.ndarray | None
@@ -95,19 +94,18 @@ class TrafficTable:
             return "too_old"
         position = self.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.altitude / 1000.0)
         velocity = self._velocity_of(msg)
-        slot = self._slots.get(msg.ICAO_address)
-        if slot is None:
-            slot = self._new_slot(position, own_position_ned_m, t_s)
-            if slot is None:
+        row = self._rows.get(msg.ICAO_address)
+        if row is None:
+            row = self._new_row(position, own_position_ned_m, t_s)
+            if row is None:
                 self.rejected["table_full"] += 1
                 return "table_full"
-            self._slots[msg.ICAO_address] = slot
-            self._icao[slot] = msg.ICAO_address
-            self._used[slot] = True
-            self.peak = max(self.peak, len(self._slots))
-        self._position[slot] = position
-        self._velocity[slot] = velocity
-        self._stamp[slot] = stamp
+            self._rows[msg.ICAO_address] = row
+            self._icao[row] = msg.ICAO_address
+            self.peak = max(self.peak, len(self._rows))
+        self._position[row] = position
+        self._velocity[row] = velocity
+        self._stamp[row] = stamp
         self.accepted += 1
         return None
 
@@ -145,43 +143,59 @@ class TrafficTable:
             velocity[2] = -msg.ver_velocity / 100.0
         return velocity
 
-    def _new_slot(
+    def _new_row(
         self, position: np.ndarray, own_position: np.ndarray | None, t_s: float
     ) -> int | None:
-        if self._free:
-            return self._free.pop()
+        """The row for a new track: the next free one, or the farthest track's if farther."""
+        if len(self._rows) < self.max_tracks:
+            return len(self._rows)
         self.expire(t_s)
-        if self._free:
-            return self._free.pop()
+        if len(self._rows) < self.max_tracks:
+            return len(self._rows)
         if own_position is None:
             return None
-        slots = np.flatnonzero(self._used)
-        distances = np.linalg.norm(self._position[slots] - own_position, axis=1)
+        distances = np.linalg.norm(self._position - own_position, axis=1)
         farthest = int(np.argmax(distances))
         if distances[farthest] <= np.linalg.norm(position - own_position):
             return None
-        slot = int(slots[farthest])
-        del self._slots[int(self._icao[slot])]
+        del self._rows[int(self._icao[farthest])]
         self.rejected["evicted_far_track"] += 1
-        return slot
+        return farthest
 
     def expire(self, t_s: float) -> int:
         """Drop tracks not heard for ``timeout_s`` at vehicle time ``t_s``; returns how many."""
-        stale = np.flatnonzero(self._used & (t_s - self._stamp > self.timeout_s))
-        for slot in stale:
-            del self._slots[int(self._icao[slot])]
-            self._free.append(int(slot))
-        self._used[stale] = False
+        live = len(self._rows)
+        stale = np.flatnonzero(t_s - self._stamp[:live] > self.timeout_s)
+        for row in stale[::-1].tolist():  # from the last row: a moved row is never stale
+            del self._rows[int(self._icao[row])]
+            last = len(self._rows)
+            if row != last:
+                self._move(last, row)
         return len(stale)
+
+    def _move(self, source: int, target: int) -> None:
+        """Put the track of row ``source`` into row ``target``."""
+        icao = int(self._icao[source])
+        self._icao[target] = icao
+        self._position[target] = self._position[source]
+        self._velocity[target] = self._velocity[source]
+        self._stamp[target] = self._stamp[source]
+        self._rows[icao] = target
 
     def snapshot(self, t_s: float) -> TrafficSnapshot:
         """Every live track predicted to vehicle time ``t_s`` with constant velocity."""
-        if not self._slots:
+        live = len(self._rows)
+        if not live:
             return TrafficSnapshot.empty()
-        slots = np.flatnonzero(self._used & (t_s - self._stamp <= self.timeout_s))
-        dt = (t_s - self._stamp[slots])[:, None]
+        stamp = self._stamp[:live]
+        fresh = t_s - stamp <= self.timeout_s
+        if fresh.all():
+            rows = slice(0, live)
+        else:
+            rows = np.flatnonzero(fresh)
+        dt = (t_s - stamp[rows])[:, None]
         return TrafficSnapshot(
-            self._icao[slots].copy(),
-            self._position[slots] + dt * self._velocity[slots],
-            self._velocity[slots].copy(),
+            self._icao[rows].copy(),
+            self._position[rows] + dt * self._velocity[rows],
+            self._velocity[rows].copy(),
         )
