@@ -305,13 +305,12 @@ def _filter_findings(doc: dict) -> list[dict]:
             sel * 0.3 + (snap or 0.0) * 0.5,
             "filter step / setpoint",
             f"`select_nearby` on 1,000 tracks takes {sel:.0f} µs; the daemon's "
-            f"`TrafficTable.snapshot` (allocates fresh (N, 3) arrays) {snap or 0:.0f} µs "
-            "more per setpoint. The scan over the table is two squared distances (expanded "
-            "into matrix-vector products from 600 tracks on), two square roots and one "
-            "comparison; objects are built for the kept rows only.",
-            "Let the snapshot write into arrays owned by the table (predict in place into a "
-            "preallocated buffer), with the live tracks kept contiguous so that it needs no "
-            "mask over the table's whole capacity.",
+            f"`TrafficTable.snapshot` (the live rows predicted into fresh arrays) "
+            f"{snap or 0:.0f} µs more per setpoint. The scan over the table is two squared "
+            "distances (expanded into matrix-vector products from 600 tracks on), two square "
+            "roots and one comparison; objects are built for the kept rows only.",
+            "Let the snapshot predict into a buffer owned by the table instead of fresh "
+            "arrays; the scan itself is a handful of array operations over the table.",
         )
     kin = part(parts, "AircraftKinematics.from_state")
     if kin is not None:
