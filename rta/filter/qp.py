@@ -99,7 +99,7 @@ def build_qp(
     diagonal = H.reshape(-1)[:: n + 1]  # a view of H's diagonal
     diagonal[0:3] = 2.0 * weights
     diagonal[3:] = (2.0 * slack_weight) * block.priority
-    G = np.zeros((m, n))
+    G = np.zeros((m, n), order="F")  # PIQP's dense interface takes Fortran order
     G[:, 0:3] = block.Lg / scale[:, None]
     G[:, 3:].flat[:: m + 1] = 1.0
     c = np.zeros(n)

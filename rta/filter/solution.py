@@ -33,11 +33,15 @@ class CheckedSolution(NamedTuple):
         an input unit): not every barrier row could hold inside the input box.
         Smaller slacks are the finite slack weight's give on binding rows, not
         infeasibility.
+    row_values : numpy.ndarray, shape (m,)
+        ``G_u u - lower`` per scaled row at ``u``, without the slack: zero or negative
+        where a row binds or is relaxed.
     """
 
     u: np.ndarray
     slack: np.ndarray
     infeasible: bool
+    row_values: np.ndarray
 
 
 def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
@@ -54,7 +58,8 @@ def check_solution(problem: QPProblem, z: np.ndarray) -> CheckedSolution | None:
             return None
     clipped = clip_to_box(u, lo, hi)
     slack = np.maximum(z[3:], 0.0)
-    if m and (problem.G[:, :3] @ clipped + slack - problem.lower).min() < -ROW_TOL:
+    row_values = problem.G[:, :3] @ clipped - problem.lower
+    if m and (row_values + slack).min() < -ROW_TOL:
         return None
     infeasible = bool(m and slack.max() > SLACK_TOL)
-    return CheckedSolution(u=clipped, slack=slack * problem.scale, infeasible=infeasible)
+    return CheckedSolution(clipped, slack * problem.scale, infeasible, row_values)

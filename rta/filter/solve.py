@@ -125,14 +125,16 @@ def _solve_finite(
     checked = check_solution(problem, solution.z)
     if checked is not None:
         u, slack_bound, infeasible, status = checked.u, checked.slack, checked.infeasible, "solved"
+        row_values = checked.row_values
     else:
         solver.reset()
         u, slack_bound = _alternating_projections(problem, u_clipped)
         infeasible, status = True, "fallback"
+        row_values = problem.G[:, :3] @ u - problem.lower
     slack = np.zeros(m)
     slack[can_bind] = slack_bound
     binding = np.zeros(m, dtype=bool)
-    binding[can_bind] = problem.G[:, :3] @ u - problem.lower <= _BINDING_TOL
+    binding[can_bind] = row_values <= _BINDING_TOL
     intervened = bool((u != u_clipped).any())
     return StepSolution(u, slack, infeasible, status, solution.solve_time_s, binding, intervened)
 
