@@ -146,7 +146,7 @@ class TrafficTable:
     def _new_row(
         self, position: np.ndarray, own_position: np.ndarray | None, t_s: float
     ) -> int | None:
-        """The row for a new track: the next free one, or the farthest track's if farther."""
+        """The row for a new track: the next free one, else the farthest track's if nearer."""
         if len(self._rows) < self.max_tracks:
             return len(self._rows)
         self.expire(t_s)
