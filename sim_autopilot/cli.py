@@ -5,6 +5,7 @@ run failed (for example the link could not be opened), 2 bad usage or configurat
 """
 
 import argparse
+import gc
 import json
 import logging
 import signal
@@ -95,6 +96,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda *_: autopilot.request_stop())
+    # everything built so far lives as long as the process: keep it out of the collector's
+    # scans, so that a full collection cannot stall a step and the exit does not walk it
+    gc.collect()
+    gc.freeze()
     log.info(
         "flying %s on %s (%s)",
         mission.name,
