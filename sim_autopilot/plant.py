@@ -41,7 +41,7 @@ class Plant:
         u = np.asarray(u, dtype=float)
         if not np.isfinite(u).all():
             u = np.nan_to_num(u, nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(u, self.u_min, self.u_max)
+        return np.minimum(np.maximum(u, self.u_min), self.u_max)  # np.clip without its dispatch
 
     def step(self, u: np.ndarray, dt_s: float) -> None:
         """Advance by ``dt_s`` with the (already limited) input held; yaw kept in (-pi, pi]."""
