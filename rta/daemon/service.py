@@ -7,6 +7,12 @@ replies, and do the periodic work (heartbeat, autopilot watchdog, track expiry)
 until a stop is requested (signal handlers only call :meth:`request_stop`); then it
 closes the link and the logs.
 
+The heartbeat goes out once a second, and every 0.1 s until the autopilot is first
+heard: an autopilot listening on ``udpin`` learns where the daemon is from what it
+receives, so a heartbeat sent before its socket was open is lost, and waiting a
+whole second for the next one delayed every start in which the daemon came up first.
+Origin requests and the watchdog keep the one-second period.
+
 Logs, when a log directory is given: every message received and sent in a
 ``.tlog`` (readable by pymavlink's ``mavlogdump.py``) and every intervention as a
 JSON line (:mod:`rta.daemon.logs`). Both are buffered; every pass of the loop
@@ -33,6 +39,7 @@ __all__ = ["DaemonOptions", "RTADaemon"]
 log = logging.getLogger("rta.daemon")
 
 _HEARTBEAT_PERIOD_S = 1.0
+_ANNOUNCE_PERIOD_S = 0.1  # heartbeat period until the autopilot is first heard
 _POLL_S = 0.05
 _EXPIRE_PERIOD_S = 0.5
 
@@ -96,6 +103,7 @@ class RTADaemon:
                 ) from exc
         self._stop = False
         self._last_heartbeat = -math.inf
+        self._last_check = -math.inf
         self._last_expire = -math.inf
         self._last_autopilot_wall = -math.inf
 
@@ -150,7 +158,8 @@ class RTADaemon:
         if self._interventions is not None:
             self._interventions.flush_if_due()
         now = time.monotonic()
-        if now - self._last_heartbeat >= _HEARTBEAT_PERIOD_S:
+        heard = math.isfinite(self._last_autopilot_wall)
+        if now - self._last_heartbeat >= (_HEARTBEAT_PERIOD_S if heard else _ANNOUNCE_PERIOD_S):
             self._last_heartbeat = now
             self._send(
                 self.link.mav.heartbeat_encode(
@@ -161,6 +170,8 @@ class RTADaemon:
                     mavlink2.MAV_STATE_ACTIVE,
                 )
             )
+        if now - self._last_check >= _HEARTBEAT_PERIOD_S:
+            self._last_check = now
             if self.core.origin is None:
                 for request in self.core.origin_requests():
                     self._send(request)

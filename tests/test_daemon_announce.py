@@ -1,0 +1,68 @@
+"""The daemon announces itself every 0.1 s until the autopilot is heard, then once a second.
+
+An autopilot on ``udpin`` learns the daemon's address from what it receives; a daemon
+that started first lost its first heartbeat and used to wait a whole second for the
+next one, which delayed the start of a flight by that second.
+"""
+
+import subprocess
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.mission import load_mission
+from mavio import MavEndpoint
+from rta.loopback import daemon_command, free_udp_port, write_mission
+
+pytestmark = pytest.mark.loopback
+
+CONFIG = "configs/uav-static-25.yaml"
+START_S = 20.0  # longest wait for the daemon to come up (imports, set-up)
+
+
+def _daemon_heartbeats(endpoint: MavEndpoint, seconds: float) -> int:
+    """HEARTBEATs from the daemon (component 191) received within ``seconds``."""
+    count = 0
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        for msg in endpoint.poll(left):
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 191:
+                count += 1
+    return count
+
+
+def test_heartbeats_are_frequent_until_the_autopilot_is_heard_then_once_a_second(tmp_path):
+    mission = load_mission(CONFIG)
+    port = free_udp_port()
+    link = mission.mavlink.model_copy(update={"rta_url": f"udpout:127.0.0.1:{port}"})
+    config = write_mission(mission.model_copy(update={"mavlink": link}), tmp_path / "m.yaml")
+    autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)  # plays the autopilot
+    daemon = subprocess.Popen(
+        daemon_command(config, tmp_path / "logs"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + START_S
+        while not _daemon_heartbeats(autopilot, 0.2):
+            assert time.monotonic() < deadline, f"no heartbeat within {START_S:.0f} s"
+            assert daemon.poll() is None, f"the daemon exited with {daemon.returncode}"
+        # nothing from the autopilot yet: about ten a second (it was one)
+        assert _daemon_heartbeats(autopilot, 1.0) >= 4
+
+        autopilot.send(
+            autopilot.mav.heartbeat_encode(
+                mavlink2.MAV_TYPE_FIXED_WING,
+                mavlink2.MAV_AUTOPILOT_GENERIC,
+                0,
+                0,
+                mavlink2.MAV_STATE_ACTIVE,
+            )
+        )
+        _daemon_heartbeats(autopilot, 0.3)  # what was already on its way
+        assert _daemon_heartbeats(autopilot, 2.0) <= 3  # heard: once a second
+    finally:
+        autopilot.close()
+        daemon.terminate()  # SIGTERM to our own child's pid
+        daemon.wait(timeout=10)
