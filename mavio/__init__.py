@@ -9,7 +9,8 @@ rejection. :class:`TlogWriter` records traffic in pymavlink's ``.tlog`` format.
 Modules, one job each: :mod:`~mavio.url` (connection strings), :mod:`~mavio.signing`
 (keys, timestamps, the signature check), :mod:`~mavio.framing` (finding valid frames),
 :mod:`~mavio.codec` (signing policy and decoding), :mod:`~mavio.udp` and
-:mod:`~mavio.stream` (transports), :mod:`~mavio.endpoint`, :mod:`~mavio.tlog`.
+:mod:`~mavio.stream` (transports), :mod:`~mavio.endpoint`, :mod:`~mavio.tlog` and
+:mod:`~mavio.flush` (when buffered logs reach the disk).
 """
 
 from mavio.codec import REJECT_COUNTERS

@@ -6,14 +6,14 @@ signature included). ``pymavlink.mavutil.mavlink_connection(path)``, MAVProxy an
 ``mavlogdump.py`` read it.
 
 Records are buffered and handed to the operating system at least every
-``flush_interval_s`` (:data:`FLUSH_INTERVAL_S`, 0.5 s, by default): by the next
-:meth:`TlogWriter.write` after the interval, or by :meth:`TlogWriter.flush_if_due`,
-which a writer's owner calls periodically so that the last records of a quiet link
-do not wait in the buffer. :meth:`TlogWriter.close` (and leaving a ``with`` block)
-writes everything, so a process that stops on SIGINT, SIGTERM or normally loses
-nothing; one that is killed (SIGKILL, power loss) loses at most the records of the
-last interval, and the file stays readable up to its last complete record. A
-flush per record cost a system call per message on the daemon's answer path.
+``flush_interval_s`` (:data:`~mavio.flush.FLUSH_INTERVAL_S`, 0.5 s, by default, see
+:mod:`mavio.flush`): by the next :meth:`TlogWriter.write` after the interval, or by
+:meth:`TlogWriter.flush_if_due`, which a writer's owner calls periodically so that the
+last records of a quiet link do not wait in the buffer. :meth:`TlogWriter.close` (and
+leaving a ``with`` block) writes everything, so a process that stops on SIGINT,
+SIGTERM or normally loses nothing; one that is killed (SIGKILL, power loss) loses at
+most the records of the last interval, and the file stays readable up to its last
+complete record.
 """
 
 import math
@@ -25,10 +25,10 @@ from typing import IO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["FLUSH_INTERVAL_S", "TlogWriter"]
+from mavio.flush import FLUSH_INTERVAL_S, FlushSchedule
 
-#: Longest time records wait in the buffer before they go to the operating system (s).
-FLUSH_INTERVAL_S = 0.5
+__all__ = ["TlogWriter"]
+
 _TIMESTAMP = struct.Struct(">Q")
 _BUFFER_BYTES = 64 * 1024
 
@@ -61,16 +61,11 @@ class TlogWriter:
         flush_interval_s: float = FLUSH_INTERVAL_S,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        if not (math.isfinite(flush_interval_s) and flush_interval_s >= 0):
-            raise ValueError(f"flush_interval_s must be >= 0 s, got {flush_interval_s!r}")
+        self._schedule = FlushSchedule(flush_interval_s, clock)
         self.path = os.fspath(path)
-        self.flush_interval_s = flush_interval_s
-        self._clock = clock
         self._file: IO[bytes] | None = open(
             self.path, "ab" if append else "wb", buffering=_BUFFER_BYTES
         )
-        self._flushed_at = clock()
-        self._pending = False
         self.records = 0
 
     def __enter__(self) -> "TlogWriter":
@@ -112,20 +107,19 @@ class TlogWriter:
             raise ValueError(f"t_unix_s must be a finite time after 1970, got {t_unix_s!r}")
         self._file.write(_TIMESTAMP.pack(int(t * 1e6)) + bytes(frame))
         self.records += 1
-        self._pending = True
+        self._schedule.wrote()
         self.flush_if_due()
 
     def flush_if_due(self) -> None:
         """Flush if records have waited ``flush_interval_s`` or more since the last flush."""
-        if self._pending and self._clock() - self._flushed_at >= self.flush_interval_s:
+        if self._schedule.due:
             self.flush()
 
     def flush(self) -> None:
         """Hand every buffered record to the operating system now."""
         if self._file is not None:
             self._file.flush()
-        self._pending = False
-        self._flushed_at = self._clock()
+        self._schedule.flushed()
 
     def close(self) -> None:
         """Flush and close the file; idempotent."""

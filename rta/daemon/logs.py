@@ -11,12 +11,11 @@ killed one loses at most the last interval's lines, and every line on disk is wh
 """
 
 import json
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from mavio.tlog import FLUSH_INTERVAL_S
+from mavio.flush import FLUSH_INTERVAL_S, FlushSchedule
 from rta.filter.safety_filter import FilterResult
 
 __all__ = ["InterventionLog"]
@@ -41,15 +40,10 @@ class InterventionLog:
         flush_interval_s: float = FLUSH_INTERVAL_S,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        if not (math.isfinite(flush_interval_s) and flush_interval_s >= 0):
-            raise ValueError(f"flush_interval_s must be >= 0 s, got {flush_interval_s!r}")
+        self._schedule = FlushSchedule(flush_interval_s, clock)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.flush_interval_s = flush_interval_s
-        self._clock = clock
         self._file = self.path.open("a", encoding="utf-8")
-        self._flushed_at = clock()
-        self._pending = False
         self.lines = 0
 
     def write(self, time_boot_ms: int, result: FilterResult) -> None:
@@ -68,15 +62,14 @@ class InterventionLog:
         }
         self._file.write(json.dumps(record) + "\n")
         self.lines += 1
-        self._pending = True
+        self._schedule.wrote()
         self.flush_if_due()
 
     def flush_if_due(self) -> None:
         """Flush if lines have waited ``flush_interval_s`` or more since the last flush."""
-        if self._pending and self._clock() - self._flushed_at >= self.flush_interval_s:
+        if self._schedule.due:
             self._file.flush()
-            self._pending = False
-            self._flushed_at = self._clock()
+            self._schedule.flushed()
 
     def close(self) -> None:
         """Write the buffered lines and close the file."""
