@@ -176,7 +176,7 @@ class RTADaemon:
                 for request in self.core.origin_requests():
                     self._send(request)
             silent = now - self._last_autopilot_wall
-            if math.isfinite(self._last_autopilot_wall) and silent > self.core.stale_after_s:
+            if heard and silent > self.core.stale_after_s:
                 for reply in self.core.hold(
                     "autopilot_silent", f"no autopilot telemetry for {silent:.1f} s"
                 ):
