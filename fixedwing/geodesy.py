@@ -10,7 +10,8 @@ with the origin's terms computed once: :meth:`GeodeticOrigin.to_geodetic` is
 ``ned2geodetic`` (the ECEF step of You 2000) and :meth:`GeodeticOrigin.to_ned` is
 ``geodetic2ned``. The mock autopilot converts its position at every setpoint and the
 daemon every ADS-B report: pymap3d's array code took about 90 us and 10 us a point
-there, against 3 us and 1 us. Tests pin both to pymap3d (a few units in the last
+there, against about 6.6 us and 2.2 us here (``docs/benchmarks.md``, the pipeline
+table). Tests pin both to pymap3d (a few units in the last
 place, the same degE7 and millimetre values on the wire), so pymap3d is a test
 dependency only and not imported at run time.
 """
