@@ -9,12 +9,13 @@ the filter's cost grows with nearby traffic, not with all traffic.
 
 For large tables the squared distances are expanded, ``|q - o|^2 = |q|^2 - 2 q.o +
 |o|^2`` with ``o`` the aircraft's position (or velocity): NumPy subtracts a 3-vector
-from every row of an (N, 3) array at a few times the cost of the products, so above
-:data:`EXPANDED_SCAN_MIN_ROWS` rows the expansion is faster (5,000 tracks: 97 -> 57 us
-for the whole test), below it slower. Its rounding error is about ``1e-16 (|q|^2 +
-|o|^2)``, well under a millimetre of distance for positions within 100 km of the
-origin, and it only decides which objects are evaluated: their barriers are computed
-from the exact relative motion.
+from every row of an (N, 3) array at a few times the cost of the products, so from
+:data:`EXPANDED_SCAN_MIN_ROWS` rows on the expansion is faster (5,000 tracks: 97 -> 57
+us for the whole test in one measurement), below it slower. Its rounding error in the
+squared distance is about ``1e-16 (|q|^2 + |o|^2)``: for positions within 100 km of the
+origin, micrometres of distance for an object a metre or more away (an object closer
+than that is inside its sphere and enters anyway). It only decides which objects are
+evaluated: their barriers are computed from the exact relative motion.
 """
 
 from dataclasses import dataclass
