@@ -39,6 +39,7 @@ import collections
 import logging
 import math
 import select
+import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -125,6 +126,10 @@ class MavEndpoint:
         Every event by name (see the module docstring).
     url : EndpointUrl
         The parsed URL.
+    wait_ended_s : float
+        ``time.perf_counter()`` when the last :meth:`poll` stopped waiting (input
+        arrived or the time-out passed), before it read and decoded anything: the
+        start of the daemon's answer time (:mod:`rta.daemon.timing`).
     """
 
     def __init__(
@@ -147,6 +152,7 @@ class MavEndpoint:
             self.url, self.counters, self._log, peer_timeout_s
         )
         self._fd = self._transport.fileno()
+        self.wait_ended_s = time.perf_counter()
 
     def __enter__(self) -> "MavEndpoint":
         return self
@@ -234,6 +240,7 @@ class MavEndpoint:
         except (OSError, ValueError) as exc:
             self.counters["rx_error"] += 1
             self._log.warning("rx_error", "%s: select failed: %s", self.url.text, exc)
+        self.wait_ended_s = time.perf_counter()
         accepted: list[mavlink2.MAVLink_message] = []
         for chunk in transport.read():
             self.counters["rx_bytes"] += len(chunk.data)

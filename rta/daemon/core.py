@@ -167,7 +167,7 @@ class RTACore:
         log.info("NED origin %.7f %.7f %.1f m", lat, lon, alt)
 
     def answer(self, setpoint: DesiredSetpoint) -> list[mavlink2.MAVLink_message]:
-        """Filter one setpoint; the reply, or a hold (nothing to the autopilot) and why."""
+        """Filter one setpoint: the command, then any reports; or hold (no command) and say why."""
         t_s = setpoint.time_boot_ms / 1000.0
         sample = self.own.sample(t_s)
         if self.filter is None:

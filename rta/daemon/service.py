@@ -18,6 +18,10 @@ Logs, when a log directory is given: every message received and sent in a
 JSON line (:mod:`rta.daemon.logs`). Both are buffered; every pass of the loop
 flushes whichever has had records waiting for half a second, and stopping closes
 them, so a stop by signal loses nothing and a killed daemon at most the last 0.5 s.
+
+On stopping, the daemon logs its counters, with its answer time as gauges
+(``answer_us_median``, ``answer_us_p99``, ``answer_us_max``: from its poll seeing
+input to the command written, :mod:`rta.daemon.timing`).
 """
 
 import logging
@@ -33,6 +37,7 @@ from fixedwing.mission import Mission
 from mavio import MavEndpoint, TlogWriter
 from rta.daemon.core import RTACore
 from rta.daemon.logs import InterventionLog
+from rta.daemon.timing import AnswerTimes
 
 __all__ = ["DaemonOptions", "RTADaemon"]
 
@@ -106,6 +111,7 @@ class RTADaemon:
         self._last_check = -math.inf
         self._last_expire = -math.inf
         self._last_autopilot_wall = -math.inf
+        self._answer_times = AnswerTimes()
 
     def request_stop(self) -> None:
         """Ask the loop to end (safe from a signal handler)."""
@@ -137,6 +143,7 @@ class RTADaemon:
         if self._interventions is not None:
             self._interventions.close()
         counters = self.core.summary()
+        counters.update(self._answer_times.gauges())
         log.info("RTA daemon stopped: %s; link %s", counters, dict(self.link.counters))
 
     def _receive(self, msg: mavlink2.MAVLink_message) -> None:
@@ -146,9 +153,13 @@ class RTADaemon:
             self.core.autopilot_component_id,
         ):
             self._last_autopilot_wall = time.monotonic()
-        for reply in self.core.handle(msg):
-            self._send(reply)
+        replies = self.core.handle(msg)
         answer = self.core.last_answer
+        for i, reply in enumerate(replies):
+            self.link.send(reply)
+            if i == 0 and answer is not None:  # the command comes first (RTACore.answer)
+                self._answer_times.add(time.perf_counter() - self.link.wait_ended_s)
+            self._record(reply)
         if answer is not None and answer.result.intervened and self._interventions is not None:
             self._interventions.write(answer.setpoint.time_boot_ms, answer.result)
 
