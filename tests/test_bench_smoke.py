@@ -164,6 +164,8 @@ def test_probe_measures_the_daemon_over_loopback(bench):
     assert result["answered"] + result["dropped"] == result["setpoints_sent"]
     assert result["daemon"] is not None, "the daemon's final log line was not found"
     assert "rx_datagrams" in result["daemon"]["link"]
+    own = result["daemon"]["core"]
+    assert 0 < own["answer_us_median"] <= own["answer_us_p99"] <= own["answer_us_max"]
     assert result["datagrams_lost"] is not None
     assert result["latency_us"]["n"] == result["answered"]
 

@@ -475,7 +475,28 @@ def _daemon_findings(doc: dict) -> list[dict]:
                 "start-up so that a stray full collection does not walk the import-time "
                 "objects. Shorter bursts (the fixes here) shrink the exposure.",
             )
-    if answer is not None:
+    own = _own_answer(lat)
+    if answer is not None and decode is not None and own is not None:
+        name, own_median, probe_median = own
+        hot = answer + 5 * decode
+        _fix(
+            items,
+            "The answer's work runs cold in the daemon",
+            own_median - hot,
+            "setpoint latency",
+            f"In the daemon the answer takes {own_median:.0f} µs median ({name}, its own "
+            f"clock: `answer_us_median`), against {hot:.0f} µs for the same work in a hot "
+            f"in-process loop (5 datagrams decoded at {decode:.0f} µs, "
+            f"`RTACore.handle(ATTITUDE_TARGET)` {answer:.0f} µs with 3 nearby, 203 tracks): "
+            f"{own_median / hot:.1f} times as long. Between setpoints the daemon sleeps and "
+            "the probe and the machine run, so each answer starts with cold caches and every "
+            f"one of its numpy calls pays for that. The other {probe_median - own_median:.0f} "
+            "µs of the probe's median are outside the daemon: the wire and the wake-ups.",
+            "The filter fixes above, which save more here than in the hot loop where they "
+            "were measured; fewer, larger array operations per step.",
+            lead=True,
+        )
+    elif answer is not None:
         _fix(
             items,
             "The filter step inside the answer",
@@ -487,6 +508,25 @@ def _daemon_findings(doc: dict) -> list[dict]:
             "The filter fixes above.",
         )
     return items
+
+
+def _own_answer(lat: dict | None) -> tuple[str, float, float] | None:
+    """The 200-track daemon condition with the slowest own median: name, own and probe median.
+
+    The own median is the daemon's ``answer_us_median`` gauge from its final log line;
+    None for a report measured before the daemon had it.
+    """
+    if lat is None:
+        return None
+    found = []
+    for name, c in lat["conditions"].items():
+        core = (c.get("daemon") or {}).get("core") or {}
+        if c["peer"] == "daemon" and c["tracks"] and core.get("answer_us_median") is not None:
+            found.append((core["answer_us_median"], c["latency_us"].get("median_us"), name))
+    if not found:
+        return None
+    own_median, probe_median, name = max(found)
+    return name, float(own_median), float(probe_median)
 
 
 def _ingest_findings(doc: dict) -> list[dict]:

@@ -348,6 +348,7 @@ def _latency(d: dict) -> str:
         lat = c["latency_us"]
         iv = c.get("interventions") or {}
         statuses = ", ".join(f"{k} {v}" for k, v in iv.get("statuses", {}).items()) or "—"
+        own = ((c.get("daemon") or {}).get("core") or {}) if c["peer"] == "daemon" else {}
         rows.append(
             [
                 name,
@@ -359,6 +360,8 @@ def _latency(d: dict) -> str:
                 _n(lat.get("p99_9_us")),
                 _n(lat.get("max_us")),
                 _n(lat.get("over_2ms")),
+                _n(own.get("answer_us_median")),
+                _n(own.get("answer_us_p99")),
                 _n(None if c["peer_cpu_fraction"] is None else 100 * c["peer_cpu_fraction"], 1),
                 statuses if c["peer"] == "daemon" else "—",
                 "met" if c["meets_target"] else ("**missed**" if c["peer"] == "daemon" else "—"),
@@ -379,7 +382,11 @@ def _latency(d: dict) -> str:
             "measured in the same run: `echo-raw` sends each ATTITUDE_TARGET datagram straight "
             "back (loopback, wake-ups, the probe's own MAVLink work); `echo-mavlink` decodes "
             "everything with a `MavEndpoint` and answers with a SET_ATTITUDE_TARGET, no filter, "
-            "no logs.",
+            "no logs. *Own*: the daemon's own answer time from its final log line "
+            "(`answer_us_median`, `answer_us_p99`): its clock, from its poll seeing input to "
+            "the command written, so decoding the setpoint's batch, the messages ahead of it, "
+            "the snapshot, the filter and the encode; the rest of the probe's figure is the "
+            "wire, the wake-ups and any wait for a CPU.",
             "",
             table(
                 [
@@ -392,6 +399,8 @@ def _latency(d: dict) -> str:
                     "p99.9 µs",
                     "max µs",
                     "> 2 ms",
+                    "own median µs",
+                    "own p99 µs",
                     "peer CPU %",
                     "daemon's interventions",
                     "p99 <= 2 ms, 0 dropped",
