@@ -473,7 +473,10 @@ def _daemon_findings(doc: dict) -> list[dict]:
                 "On the vehicle: give the daemon a core and a real-time priority (cpuset or "
                 "`os.sched_setaffinity`, `SCHED_FIFO`/`chrt`), and call `gc.freeze()` after "
                 "start-up so that a stray full collection does not walk the import-time "
-                "objects. Shorter bursts (the fixes here) shrink the exposure.",
+                "objects. Shorter bursts (the fixes here) shrink the exposure. On the "
+                "shared 2-core VM this project was measured on, pinning alone did not help: "
+                "waking a process on the other virtual CPU cost as much as it saved "
+                "(docs/optimisation.md, fourth round).",
             )
     own = _own_answer(lat)
     if answer is not None and decode is not None and own is not None:
