@@ -20,9 +20,9 @@ The ``stress`` variant has 4 intruders converging within 8-12 s, head-on ones at
 
 Guarantees, so that a failure means the filter failed: every object stays between
 45 and 385 m up (inside the envelope's floor and ceiling), and at the start every
-intruder is at least 60 m outside its collision radius. That no object can be avoided
-within the limits is not excluded by construction; a sweep checks it with the
-``none`` filter (every encounter must collide without one) and by comparing filters.
+intruder is at least 60 m outside its collision radius. That an encounter can be avoided
+within the vehicle's limits is not guaranteed by construction: in the design notes' sweep
+every one collided without a filter and was avoided by ``c3bf-backstep`` and ``molnar``.
 """
 
 import math
