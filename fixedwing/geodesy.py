@@ -90,6 +90,26 @@ class GeodeticOrigin:
             alt = -alt
         return math.degrees(lat), math.degrees(lon), alt
 
+    @classmethod
+    def placing(
+        cls, lat_deg: float, lon_deg: float, alt_m: float, position_ned_m: np.ndarray
+    ) -> "GeodeticOrigin":
+        """The origin of the frame in which the geodetic point lies at ``position_ned_m`` (m).
+
+        For a HOME_POSITION: autopilots give home both as latitude, longitude and
+        altitude and as its position ``(x, y, z)`` in their local frame, whose origin is
+        then this. The point's own tangent frame is stepped back by ``-position``, then
+        corrected twice by what is left: the two frames' axes differ by about the offset
+        over the earth's radius, so an offset of 5 km is off by metres before the
+        corrections and by micrometres after them.
+        """
+        target = np.asarray(position_ned_m, dtype=float)
+        origin = cls(*cls(lat_deg, lon_deg, alt_m).to_geodetic(-target))
+        for _ in range(2):
+            residual = target - origin.to_ned(lat_deg, lon_deg, alt_m)
+            origin = cls(*origin.to_geodetic(-residual))
+        return origin
+
     def to_ned(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
         """NED position (m), shape (3,), of a geodetic point (deg, deg, m AMSL)."""
         x0, y0, z0, sin_lat0, cos_lat0, sin_lon0, cos_lon0 = self._ecef_frame

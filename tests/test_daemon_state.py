@@ -630,3 +630,44 @@ def test_intervention_lines_reach_the_disk_within_the_flush_interval(tmp_path):
     log.close()
     lines = path.read_text().splitlines()
     assert [json.loads(line)["t_s"] for line in lines] == [0.02, 0.04], "closing writes the rest"
+
+
+def home_position(home_ned_m, origin=ORIGIN):
+    """HOME_POSITION as ArduPilot and PX4 send it: home geodetic and at ``home_ned_m`` locally."""
+    lat, lon, alt = origin.to_geodetic(np.array(home_ned_m, dtype=float))
+    msg = ENCODER.home_position_encode(
+        round(lat * 1e7), round(lon * 1e7), round(alt * 1000), *home_ned_m, [1, 0, 0, 0], 0, 0, 0
+    )
+    return over_the_wire(msg)
+
+
+def test_home_position_gives_the_local_frame_origin_not_home():
+    core = RTACore(load_mission(MISSION_PATH))
+    assert core.handle(home_position([500.0, -300.0, 12.0])) == []
+    # the degE7 and millimetre quantisation of home, nothing more
+    assert np.abs(core.origin.to_ned(ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)).max() < 0.02
+    # the estimator's own origin then agrees with it: the origin does not move
+    first = core.origin
+    for msg in origin_messages():
+        core.handle(msg)
+    assert core.origin is first
+
+
+@pytest.mark.parametrize("bad", [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [2e5, 0.0, 0.0]])
+def test_home_position_with_an_impossible_local_position_is_refused(bad):
+    core = RTACore(load_mission(MISSION_PATH))
+    msg = over_the_wire(
+        ENCODER.home_position_encode(
+            round(ORIGIN.lat_deg * 1e7),
+            round(ORIGIN.lon_deg * 1e7),
+            488_000,
+            *bad,
+            [1, 0, 0, 0],
+            0,
+            0,
+            0,
+        )
+    )
+    assert core.handle(msg) == []
+    assert core.origin is None
+    assert core.counters["bad_origin"] == 1

@@ -352,3 +352,18 @@ def test_the_path_copies_its_waypoints():
 def test_invalid_paths_are_rejected(waypoints, speed_mps, match):
     with pytest.raises(ValueError, match=match):
         WaypointPath(np.asarray(waypoints, dtype=float), speed_mps)
+
+
+@pytest.mark.parametrize("origin", ORIGINS)
+def test_the_origin_placing_a_point_is_found_again(origin):
+    """``placing`` inverts ``to_geodetic``: home at (x, y, z) gives back the frame's origin."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        offset = rng.uniform(-5000.0, 5000.0, size=3) * np.array([1.0, 1.0, 0.05])
+        home = origin.to_geodetic(offset)
+        found = GeodeticOrigin.placing(*home, offset)
+        assert np.abs(found.to_ned(origin.lat_deg, origin.lon_deg, origin.alt_m)).max() < 1e-4
+        assert np.abs(found.to_ned(*home) - offset).max() < 1e-4
+    assert GeodeticOrigin.placing(origin.lat_deg, origin.lon_deg, origin.alt_m, np.zeros(3)).to_ned(
+        origin.lat_deg, origin.lon_deg, origin.alt_m
+    ) == pytest.approx(np.zeros(3), abs=1e-6)

@@ -45,6 +45,8 @@ log = logging.getLogger("rta.daemon")
 
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
+#: Largest believable distance (m) of HOME_POSITION from the autopilot's local origin.
+_MAX_HOME_OFFSET_M = 100_000.0
 _OWN_STATE_TYPES = frozenset({"ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD"})
 # HEARTBEAT is not here: every participant of a MAVLink network sends one (a ground
 # station, another vehicle), and counting them as spoofed drowned real spoofing.
@@ -151,20 +153,38 @@ class RTACore:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
 
     def _set_origin(self, msg: mavlink2.MAVLink_message) -> None:
+        """Take the NED origin from GPS_GLOBAL_ORIGIN, or from HOME_POSITION until one comes.
+
+        HOME_POSITION gives home both geodetically and as ``(x, y, z)`` in the
+        autopilot's local frame (ArduPilot and PX4 fill both), so the origin is where
+        that places the frame's origin, not home itself.
+        """
         lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
-        if not (abs(lat) <= 90.0 and abs(lon) <= 180.0 and abs(alt) < 20_000.0):
+        home = msg.get_type() == "HOME_POSITION"
+        offset = (float(msg.x), float(msg.y), float(msg.z)) if home else (0.0, 0.0, 0.0)
+        if not (
+            abs(lat) <= 90.0
+            and abs(lon) <= 180.0
+            and abs(alt) < 20_000.0
+            and all(abs(c) <= _MAX_HOME_OFFSET_M for c in offset)  # False for NaN
+        ):
             self.count("bad_origin", f"{msg.get_type()} with an impossible origin ignored")
             return
         if self.origin is not None:
-            if msg.get_type() == "HOME_POSITION" or np.allclose(
-                self.origin.to_ned(lat, lon, alt), 0.0, atol=0.05
-            ):
+            if home or np.allclose(self.origin.to_ned(lat, lon, alt), 0.0, atol=0.05):
                 return
             log.warning("NED origin moved to %.7f %.7f %.1f m: traffic dropped", lat, lon, alt)
-        self.origin = GeodeticOrigin(lat, lon, alt)
+        if any(offset):
+            self.origin = GeodeticOrigin.placing(lat, lon, alt, np.array(offset))
+        else:
+            self.origin = GeodeticOrigin(lat, lon, alt)
         self.traffic.set_origin(self.origin)
         self.filter = SafetyFilter.from_mission(mission_in_frame(self.mission, self.origin))
-        log.info("NED origin %.7f %.7f %.1f m", lat, lon, alt)
+        o = self.origin
+        where = (
+            f" (home at {offset[0]:.1f} {offset[1]:.1f} {offset[2]:.1f} m)" if any(offset) else ""
+        )
+        log.info("NED origin %.7f %.7f %.1f m%s", o.lat_deg, o.lon_deg, o.alt_m, where)
 
     def answer(self, setpoint: DesiredSetpoint) -> list[mavlink2.MAVLink_message]:
         """Filter one setpoint: the command, then any reports; or hold (no command) and say why."""
