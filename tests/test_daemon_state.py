@@ -671,3 +671,17 @@ def test_home_position_with_an_impossible_local_position_is_refused(bad):
     assert core.handle(msg) == []
     assert core.origin is None
     assert core.counters["bad_origin"] == 1
+
+
+def test_an_eviction_from_a_full_table_is_counted_and_reported():
+    mission = load_mission(MISSION_PATH)
+    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update={"max_tracks": 2})})
+    core = RTACore(mission)
+    for msg in [*origin_messages(), *state(1000)]:
+        core.handle(msg)
+    for i, east_m in enumerate([3000.0, 4000.0, 1000.0]):  # the last one is the nearest
+        core.handle(adsb([0.0, east_m, -150.0], [0, 0, 0], ORIGIN, icao=ICAO + i))
+    assert core.counters["tracks_evicted"] == 1
+    summary = core.summary()
+    assert summary["tracks_evicted"] == 1 and summary["tracks"] == 2
+    assert "adsb_table_full" not in summary, "the newcomer was taken, not refused"

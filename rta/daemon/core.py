@@ -148,9 +148,15 @@ class RTACore:
             self.count("spoofed_source", f"ADSB_VEHICLE from system {msg.get_srcSystem()}")
             return
         now = self.own.latest_vehicle_time_s
+        evicted = self.traffic.rejected["evicted_far_track"]
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
+        elif self.traffic.rejected["evicted_far_track"] > evicted:
+            self.count(
+                "tracks_evicted",
+                f"traffic table full: its farthest track made room for {msg.ICAO_address:06X}",
+            )
 
     def _set_origin(self, msg: mavlink2.MAVLink_message) -> None:
         """Take the NED origin from GPS_GLOBAL_ORIGIN, or from HOME_POSITION until one comes.
