@@ -685,3 +685,16 @@ def test_an_eviction_from_a_full_table_is_counted_and_reported():
     summary = core.summary()
     assert summary["tracks_evicted"] == 1 and summary["tracks"] == 2
     assert "adsb_table_full" not in summary, "the newcomer was taken, not refused"
+
+
+def test_an_intervention_that_toggles_every_setpoint_is_reported_once_per_two_seconds():
+    core = ready_core()
+    statustexts = 0
+    for k in range(200):  # 4 s at 50 Hz; the bank row cuts P = 1 rad/s, P = 0 passes
+        t_ms = 1000 + 20 * k
+        for msg in state(t_ms):
+            core.handle(msg)
+        replies = core.handle(setpoint(t_ms, (0.0, 1.0 if k % 2 else 0.0, 0.0)))
+        statustexts += sum(m.get_type() == "STATUSTEXT" for m in replies)
+    assert core.counters["interventions"] == 100
+    assert statustexts == 2, "one at the first intervention, one 2 s later"

@@ -97,6 +97,7 @@ class RTACore:
         self.holding: str | None = None
         self._last_infeasible_ms: int | None = None
         self._intervening = False
+        self._intervention_reported_ms: int | None = None
         self._rate_limited = RateLimitedLog(log, interval_s=_REPORT_PERIOD_S)
 
     def handle(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
@@ -241,7 +242,11 @@ class RTACore:
             )
         if result.intervened:
             self.counters["interventions"] += 1
-            if not self._intervening:
+            t_ms, last_ms = setpoint.time_boot_ms, self._intervention_reported_ms
+            # a filter that toggles at every setpoint would otherwise report every other one
+            quiet = last_ms is not None and 0 <= t_ms - last_ms < _REPORT_PERIOD_S * 1000.0
+            if not self._intervening and not quiet:
+                self._intervention_reported_ms = t_ms
                 names = ", ".join(r.name for r in result.active_rows[:3]) or result.status
                 out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
         self._intervening = result.intervened
