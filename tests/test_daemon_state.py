@@ -698,3 +698,22 @@ def test_an_intervention_that_toggles_every_setpoint_is_reported_once_per_two_se
         statustexts += sum(m.get_type() == "STATUSTEXT" for m in replies)
     assert core.counters["interventions"] == 100
     assert statustexts == 2, "one at the first intervention, one 2 s later"
+
+
+def test_an_unusable_setpoint_is_reported_on_the_link_at_most_once_per_two_seconds(caplog):
+    core = ready_core()
+    texts = []
+    for k in range(200):  # 4 s at 50 Hz, every other setpoint with thrust 1.2
+        t_ms = 1000 + 20 * k
+        for msg in state(t_ms):
+            core.handle(msg)
+        msg = telemetry.attitude_target(ENCODER, t_ms, np.zeros(7), np.zeros(3), 0.0, THRUST_MAP)
+        if k % 2:
+            msg.thrust = 1.2
+        replies = core.handle(over_the_wire(msg))
+        texts += [m.text for m in replies if m.get_type() == "STATUSTEXT"]
+    assert core.counters["bad_setpoint"] == 100
+    assert core.summary()["setpoint_thrust_out_of_range"] == 100
+    assert core.counters["setpoints_answered"] == 100
+    assert texts == ["RTA bad setpoint: thrust out of range"] * 2
+    assert any("thrust_out_of_range" in r.getMessage() for r in caplog.records)

@@ -97,7 +97,7 @@ class RTACore:
         self.holding: str | None = None
         self._last_infeasible_ms: int | None = None
         self._intervening = False
-        self._intervention_reported_ms: int | None = None
+        self._reported_ms: dict[str, int] = {}
         self._rate_limited = RateLimitedLog(log, interval_s=_REPORT_PERIOD_S)
 
     def handle(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
@@ -139,9 +139,13 @@ class RTACore:
         elif kind == self.source.message_type:
             setpoint = self.source.offer(msg)
             if setpoint is None:
-                self.count("bad_setpoint", f"{kind} rejected: {dict(self.source.rejected)}")
-            else:
-                return self.answer(setpoint)
+                why = self.source.last_rejection or "unusable"
+                self.count("bad_setpoint", f"{kind} rejected: {why}")
+                if self._quiet("bad_setpoint", msg.time_boot_ms):
+                    return []
+                text = "RTA bad setpoint: " + why.removeprefix("setpoint_").replace("_", " ")
+                return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, text)]
+            return self.answer(setpoint)
         return []
 
     def _traffic(self, msg: mavlink2.MAVLink_message) -> None:
@@ -242,15 +246,24 @@ class RTACore:
             )
         if result.intervened:
             self.counters["interventions"] += 1
-            t_ms, last_ms = setpoint.time_boot_ms, self._intervention_reported_ms
             # a filter that toggles at every setpoint would otherwise report every other one
-            quiet = last_ms is not None and 0 <= t_ms - last_ms < _REPORT_PERIOD_S * 1000.0
-            if not self._intervening and not quiet:
-                self._intervention_reported_ms = t_ms
+            if not self._intervening and not self._quiet("intervening", setpoint.time_boot_ms):
                 names = ", ".join(r.name for r in result.active_rows[:3]) or result.status
                 out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
         self._intervening = result.intervened
         return out
+
+    def _quiet(self, report: str, t_ms: int) -> bool:
+        """Whether ``report`` went out less than 2 s of vehicle time before ``t_ms``.
+
+        If not, the report is due and ``t_ms`` is remembered as its time. A clock that
+        went back (an autopilot reboot) makes it due.
+        """
+        last_ms = self._reported_ms.get(report)
+        if last_ms is not None and 0 <= t_ms - last_ms < _REPORT_PERIOD_S * 1000.0:
+            return True
+        self._reported_ms[report] = t_ms
+        return False
 
     def origin_requests(self) -> list[mavlink2.MAVLink_message]:
         """MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN and HOME_POSITION (sent while unknown)."""

@@ -48,6 +48,8 @@ class SetpointSource(Protocol):
     """Turns the messages it owns into desired setpoints."""
 
     message_type: str
+    #: Why the last refused message was refused (a ``rejected`` key); None before any.
+    last_rejection: str | None
 
     def offer(self, msg: mavlink2.MAVLink_message) -> DesiredSetpoint | None:
         """A setpoint from ``msg``, or None when it is unusable (counted in ``rejected``)."""
@@ -67,20 +69,28 @@ class AutopilotSetpoints:
     def __init__(self, thrust_map: ThrustMap) -> None:
         self.thrust_map = thrust_map
         self.rejected: Counter[str] = Counter()
+        self.last_rejection: str | None = None
 
     def offer(self, msg: mavlink2.MAVLink_message) -> DesiredSetpoint | None:
         """Rates and thrust of one ATTITUDE_TARGET, checked."""
-        if msg.type_mask & _RATES_AND_THRUST:
-            self.rejected["setpoint_without_rates"] += 1
-            return None
-        values = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
-        if not all(math.isfinite(v) for v in values):
-            self.rejected["setpoint_non_finite"] += 1
-            return None
-        if not 0.0 <= msg.thrust <= 1.0:
-            self.rejected["setpoint_thrust_out_of_range"] += 1
+        reason = _refusal(msg)
+        if reason is not None:
+            self.rejected[reason] += 1
+            self.last_rejection = reason
             return None
         u_des = np.array(
             [self.thrust_map.accel_from_thrust(msg.thrust), msg.body_roll_rate, msg.body_pitch_rate]
         )
         return DesiredSetpoint(msg.time_boot_ms, u_des, float(msg.body_yaw_rate))
+
+
+def _refusal(msg: mavlink2.MAVLink_message) -> str | None:
+    """Why an ATTITUDE_TARGET cannot be filtered, or None."""
+    if msg.type_mask & _RATES_AND_THRUST:
+        return "setpoint_without_rates"
+    values = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
+    if not all(math.isfinite(v) for v in values):
+        return "setpoint_non_finite"
+    if not 0.0 <= msg.thrust <= 1.0:
+        return "setpoint_thrust_out_of_range"
+    return None
