@@ -717,3 +717,11 @@ def test_an_unusable_setpoint_is_reported_on_the_link_at_most_once_per_two_secon
     assert core.counters["setpoints_answered"] == 100
     assert texts == ["RTA bad setpoint: thrust out of range"] * 2
     assert any("thrust_out_of_range" in r.getMessage() for r in caplog.records)
+
+
+def test_a_setpoint_older_than_the_state_is_held_and_said_so():
+    core = ready_core(t_ms=3000)
+    (report,) = core.handle(setpoint(2000))
+    assert report.get_type() == "STATUSTEXT"
+    assert report.text == "RTA holding: setpoint 1.00 s behind the state"
+    assert core.counters["held_stale_state"] == 1

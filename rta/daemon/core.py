@@ -206,7 +206,9 @@ class RTACore:
         if sample is None:
             return self.hold("no_state", "own state incomplete")
         if abs(sample.age_s) > self.stale_after_s:
-            return self.hold("stale_state", f"own state {sample.age_s:.2f} s old")
+            if sample.age_s >= 0.0:
+                return self.hold("stale_state", f"own state {sample.age_s:.2f} s old")
+            return self.hold("stale_state", f"setpoint {-sample.age_s:.2f} s behind the state")
         if self.holding is not None:
             log.info("filtering again (was holding: %s)", self.holding)
             self.holding = None
