@@ -440,6 +440,15 @@ def test_the_core_drops_traffic_when_the_autopilot_reboots():
         core.handle(msg)
     assert core.own.clock_resets == 1
     assert len(core.traffic) == 0
+    # the restarted estimator's origin is not known yet: no reports, no answers, until it is
+    assert core.origin is None
+    assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)) == []
+    assert core.counters["adsb_no_origin"] == 1
+    assert kinds(core.handle(setpoint(100))) == ["STATUSTEXT"]
+    assert core.counters["held_no_origin"] == 1
+    for msg in [*origin_messages(), *state(120)]:
+        core.handle(msg)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(120)))
 
 
 # --------------------------------------------------------------------------------------

@@ -129,8 +129,12 @@ class RTACore:
                 )
                 return []
             if clock == "reset":
-                log.warning("autopilot clock went back: it restarted; state and traffic dropped")
-                self.traffic.clear()
+                # a restarted estimator sets its origin again, wherever the aircraft is now
+                log.warning(
+                    "autopilot clock went back: it restarted; state, traffic and origin dropped"
+                )
+                self.traffic.set_origin(None)
+                self.origin = self.filter = None
         if kind in _OWN_STATE_TYPES:
             if not self.own.offer(msg):
                 self.count("bad_own_state", f"{kind} rejected: {dict(self.own.rejected)}")

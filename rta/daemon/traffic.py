@@ -68,8 +68,12 @@ class TrafficTable:
     def __len__(self) -> int:
         return len(self._rows)
 
-    def set_origin(self, origin: GeodeticOrigin) -> None:
-        """Use a (new) NED origin; tracks in the old frame are dropped."""
+    def set_origin(self, origin: GeodeticOrigin | None) -> None:
+        """Use a (new) NED origin; tracks in the old frame are dropped.
+
+        None: no frame (an autopilot restarted); reports are refused as ``no_origin``
+        until the next origin.
+        """
         if self.origin != origin:
             self.clear()
         self.origin = origin
