@@ -734,3 +734,17 @@ def test_a_setpoint_older_than_the_state_is_held_and_said_so():
     assert report.get_type() == "STATUSTEXT"
     assert report.text == "RTA holding: setpoint 1.00 s behind the state"
     assert core.counters["held_stale_state"] == 1
+
+
+def test_reports_kept_without_a_velocity_reach_the_daemons_counters():
+    core = ready_core()
+    no_vertical = FLAGS & ~mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+    no_horizontal = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_VELOCITY
+    for icao, flags in ((ICAO, no_vertical), (ICAO + 1, no_vertical), (ICAO + 2, no_horizontal)):
+        core.handle(adsb([0, 500, -150], [0, -14.7, 2.0], ORIGIN, icao=icao, flags=flags))
+    snapshot = core.traffic.snapshot(core.own.latest_vehicle_time_s)
+    first = snapshot.velocity_ned_mps[snapshot.icao.tolist().index(ICAO)]
+    assert first[2] == 0.0, "an unflagged vertical speed is not used"
+    summary = core.summary()
+    assert summary["adsb_no_vertical_velocity"] == 2
+    assert summary["adsb_no_velocity"] == 1

@@ -314,6 +314,9 @@ class RTACore:
     def summary(self) -> dict[str, int]:
         """Every counter, with own-state and setpoint rejections by reason, and the gauges.
 
+        ADS-B reports kept without a horizontal or a vertical velocity are counted as
+        ``adsb_no_velocity`` and ``adsb_no_vertical_velocity``.
+
         For the daemon's final log line. Gauges: ``tracks`` and ``tracks_peak`` (the
         traffic table now and at its fullest), ``clock_resets`` (autopilot reboots seen)
         and ``clock_jumps_ahead`` (confirmed jumps of the vehicle clock).
@@ -321,6 +324,7 @@ class RTACore:
         out = dict(self.counters)
         out.update({f"own_{reason}": n for reason, n in self.own.rejected.items()})
         out.update(getattr(self.source, "rejected", {}))
+        out.update({f"adsb_{kind}": n for kind, n in self.traffic.degraded.items()})
         out["tracks"] = len(self.traffic)
         out["tracks_peak"] = self.traffic.peak
         out["clock_resets"] = self.own.clock_resets

@@ -13,7 +13,8 @@ NaN-free but impossible values (latitude beyond 90 deg, altitude outside
 from the far past, and a new track when the table is full and the newcomer is
 farther away than every track already held (a flood of far-away addresses cannot
 push out a nearby intruder). Reports without valid heading or speed are kept as
-tracks with zero velocity in that plane and counted as ``no_velocity``.
+tracks with zero velocity in that plane and counted as ``no_velocity`` (horizontal)
+or ``no_vertical_velocity``.
 
 Storage is a fixed set of NumPy arrays of ``rta.max_tracks`` rows, so memory is
 bounded. The live tracks are kept in the first rows (a track that goes is replaced
@@ -145,6 +146,8 @@ class TrafficTable:
             self.degraded["no_velocity"] += 1
         if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID:
             velocity[2] = -msg.ver_velocity / 100.0
+        else:
+            self.degraded["no_vertical_velocity"] += 1
         return velocity
 
     def _new_row(
