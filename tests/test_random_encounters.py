@@ -4,7 +4,8 @@ The generator's guarantees are checked on many seeds; a handful of encounters is
 closed loop: each must collide without a filter (so it is a real threat) and must not
 with ``c3bf-backstep`` or ``molnar``, which can turn. The naive ``c3bf`` is left out on
 purpose: it cannot turn, and against a tower it may pitch down instead of climbing over
-(the design notes have the sweep's counts). ``scripts/encounter_sweep.py`` flies many more.
+(the design notes have the sweep's counts). Two of them are flown over UDP loopback too,
+and must end as they do in process. ``scripts/encounter_sweep.py`` flies many more.
 """
 
 import math
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rta.loopback import run_loopback
 from rta.sim.closed_loop import simulate
 from tests.support.encounters import random_encounter
 
@@ -106,3 +108,16 @@ def test_the_sweep_script_counts_and_gates(tmp_path, capsys, monkeypatch):
     assert failures == {"none": [], "c3bf": [3]}
     assert lines[-1] == "not a threat without a filter: 4"
     del sys.modules["encounter_sweep"]
+
+
+@pytest.mark.slow
+@pytest.mark.loopback
+@pytest.mark.parametrize(("seed", "stress"), [(42, False), (5, True)], ids=["enc-42", "stress-5"])
+def test_over_udp_loopback_the_backstepped_filter_avoids_them_as_in_process(seed, stress, tmp_path):
+    """The same encounters through both processes on 127.0.0.1: the same outcome as rta sim."""
+    mission = random_encounter(seed, stress).with_filter("c3bf-backstep")
+    result = run_loopback(mission, tmp_path).result
+    assert result["collision"] is False
+    assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
+    expected = simulate(mission).result
+    assert result["min_separation_m"] == pytest.approx(expected["min_separation_m"], abs=1.0)
