@@ -724,7 +724,7 @@ def test_an_unusable_setpoint_is_reported_on_the_link_at_most_once_per_two_secon
     assert core.counters["bad_setpoint"] == 100
     assert core.summary()["setpoint_thrust_out_of_range"] == 100
     assert core.counters["setpoints_answered"] == 100
-    assert texts == ["RTA bad setpoint: thrust out of range"] * 2
+    assert texts == ["RTA bad setpoint: thrust outside 0..1"] * 2
     assert any("thrust_out_of_range" in r.getMessage() for r in caplog.records)
 
 
@@ -748,3 +748,19 @@ def test_reports_kept_without_a_velocity_reach_the_daemons_counters():
     summary = core.summary()
     assert summary["adsb_no_vertical_velocity"] == 2
     assert summary["adsb_no_velocity"] == 1
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "text"),
+    [
+        ("type_mask", 64, "RTA bad setpoint: rates or thrust flagged ignored"),
+        ("body_roll_rate", math.nan, "RTA bad setpoint: not finite"),
+        ("thrust", -0.1, "RTA bad setpoint: thrust outside 0..1"),
+    ],
+)
+def test_each_unusable_setpoint_says_why_in_full(field, value, text):
+    core = ready_core()
+    msg = telemetry.attitude_target(ENCODER, 1000, np.zeros(7), np.zeros(3), 0.0, THRUST_MAP)
+    setattr(msg, field, value)
+    (report,) = core.handle(over_the_wire(msg))
+    assert report.text == text, "whole: a STATUSTEXT holds 50 bytes"

@@ -45,6 +45,12 @@ log = logging.getLogger("rta.daemon")
 
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
+#: What a refused ATTITUDE_TARGET's reason means, for the STATUSTEXT (at most 32 bytes).
+_SETPOINT_PROBLEMS = {
+    "setpoint_without_rates": "rates or thrust flagged ignored",
+    "setpoint_non_finite": "not finite",
+    "setpoint_thrust_out_of_range": "thrust outside 0..1",
+}
 #: Largest believable distance (m) of HOME_POSITION from the autopilot's local origin.
 _MAX_HOME_OFFSET_M = 100_000.0
 _OWN_STATE_TYPES = frozenset({"ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD"})
@@ -147,8 +153,8 @@ class RTACore:
                 self.count("bad_setpoint", f"{kind} rejected: {why}")
                 if self._quiet("bad_setpoint", msg.time_boot_ms):
                     return []
-                text = "RTA bad setpoint: " + why.removeprefix("setpoint_").replace("_", " ")
-                return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, text)]
+                text = _SETPOINT_PROBLEMS.get(why, why)
+                return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA bad setpoint: {text}")]
             return self.answer(setpoint)
         return []
 
