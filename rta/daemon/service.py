@@ -156,10 +156,8 @@ class RTADaemon:
         replies = self.core.handle(msg)
         answer = self.core.last_answer
         for i, reply in enumerate(replies):
-            self.link.send(reply)
-            if i == 0 and answer is not None:  # the command comes first (RTACore.answer)
-                self._answer_times.add(time.perf_counter() - self.link.wait_ended_s)
-            self._record(reply)
+            # the command comes first (RTACore.answer): its send ends the answer time
+            self._send(reply, answers=i == 0 and answer is not None)
         if answer is not None and answer.result.intervened and self._interventions is not None:
             self._interventions.write(answer.setpoint.time_boot_ms, answer.result)
 
@@ -203,8 +201,11 @@ class RTADaemon:
                     n=expired,
                 )
 
-    def _send(self, msg: mavlink2.MAVLink_message) -> None:
+    def _send(self, msg: mavlink2.MAVLink_message, answers: bool = False) -> None:
+        """Send and log ``msg``; ``answers``: it is a setpoint's command, time the answer."""
         self.link.send(msg)
+        if answers:
+            self._answer_times.add(time.perf_counter() - self.link.wait_ended_s)
         self._record(msg)
 
     def _record(self, msg: mavlink2.MAVLink_message) -> None:
