@@ -151,7 +151,7 @@ class RTACore:
             if setpoint is None:
                 why = self.source.last_rejection or "unusable"
                 self.count("bad_setpoint", f"{kind} rejected: {why}")
-                if self._quiet("bad_setpoint", msg.time_boot_ms):
+                if not self._report_due("bad_setpoint", msg.time_boot_ms):
                     return []
                 text = _SETPOINT_PROBLEMS.get(why, why)
                 return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA bad setpoint: {text}")]
@@ -259,23 +259,23 @@ class RTACore:
         if result.intervened:
             self.counters["interventions"] += 1
             # a filter that toggles at every setpoint would otherwise report every other one
-            if not self._intervening and not self._quiet("intervening", setpoint.time_boot_ms):
+            if not self._intervening and self._report_due("intervening", setpoint.time_boot_ms):
                 names = ", ".join(r.name for r in result.active_rows[:3]) or result.status
                 out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
         self._intervening = result.intervened
         return out
 
-    def _quiet(self, report: str, t_ms: int) -> bool:
-        """Whether ``report`` went out less than 2 s of vehicle time before ``t_ms``.
+    def _report_due(self, report: str, t_ms: int) -> bool:
+        """Whether ``report`` may go out at ``t_ms``; if so, ``t_ms`` becomes its last time.
 
-        If not, the report is due and ``t_ms`` is remembered as its time. A clock that
-        went back (an autopilot reboot) makes it due.
+        Due unless it went out less than 2 s of vehicle time before; a clock that went
+        back (an autopilot reboot) makes it due.
         """
         last_ms = self._reported_ms.get(report)
         if last_ms is not None and 0 <= t_ms - last_ms < _REPORT_PERIOD_S * 1000.0:
-            return True
+            return False
         self._reported_ms[report] = t_ms
-        return False
+        return True
 
     def origin_requests(self) -> list[mavlink2.MAVLink_message]:
         """MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN and HOME_POSITION (sent while unknown)."""
