@@ -77,5 +77,7 @@ def test_a_flight_reports_answer_times_that_contain_the_solves(tmp_path):
     assert n <= WINDOW
     assert k >= n // 2, "the crossing intruder makes the filter intervene"
     for rank, answer_us in ((math.ceil(n / 2), median), (math.ceil(0.99 * n), p99)):
-        assert answer_us + 1 >= solves[rank - (n - k) - 1]
+        matching = rank - (n - k) - 1  # index of the solve of that rank among the k
+        assert matching >= 0, "too few interventions to compare this rank"
+        assert answer_us + 1 >= solves[matching]
     assert largest + 1 >= solves[-1]

@@ -69,9 +69,11 @@ def test_the_turning_filters_avoid_what_no_filter_hits(seed, stress):
         assert result["rta_missed_steps"] == 0
 
 
-def test_the_sweep_script_counts_and_gates(tmp_path, capsys, monkeypatch):
+def test_the_sweep_script_counts_and_gates(tmp_path, capsys, monkeypatch, request):
     monkeypatch.syspath_prepend(str(SCRIPTS))
     import encounter_sweep
+
+    request.addfinalizer(lambda: sys.modules.pop("encounter_sweep", None))
 
     out = tmp_path / "runs.jsonl"
     code = encounter_sweep.main(
@@ -107,7 +109,6 @@ def test_the_sweep_script_counts_and_gates(tmp_path, capsys, monkeypatch):
     lines, failures = encounter_sweep.summarize(records, ["none", "c3bf"])
     assert failures == {"none": [], "c3bf": [3]}
     assert lines[-1] == "not a threat without a filter: 4"
-    del sys.modules["encounter_sweep"]
 
 
 @pytest.mark.slow
