@@ -5,7 +5,7 @@ import pytest
 
 from rta.barriers.base import BarrierRow, RowBlock
 from rta.filter.piqp_backend import PiqpDense
-from rta.filter.qp import build_qp, closed_form, row_residuals
+from rta.filter.qp import build_qp, closed_form, fill_qp, row_residuals
 from rta.filter.solve import solve_cbf_qp
 
 U_MIN = np.array([-10.0, -1.5, -0.5])
@@ -204,3 +204,53 @@ def test_solver_result_is_copied_not_a_live_view():
         solver, RowBlock.from_rows([other]), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     np.testing.assert_array_equal(first.u, kept)
+
+
+def expected_qp(rows: RowBlock, u_des, u_min, u_max, weights) -> dict[str, np.ndarray]:
+    """The QP of rta.filter.qp's docstring, written out independently of the module."""
+    m = len(rows)
+    b = -(rows.Lf + GAMMA * rows.h)
+    scale = np.maximum(
+        np.maximum(np.linalg.norm(rows.Lg, axis=1), np.abs(b) / np.linalg.norm(u_max - u_min)),
+        1e-12,
+    )
+    return {
+        "H": np.diag(np.concatenate([2.0 * weights, 2.0 * RHO * rows.priority])),
+        "c": np.concatenate([-2.0 * weights * u_des, np.zeros(m)]),
+        "G": np.hstack([rows.Lg / scale[:, None], np.eye(m)]),
+        "lower": b / scale,
+        "z_min": np.concatenate([u_min, np.zeros(m)]),
+        "z_max": np.concatenate([u_max, np.full(m, np.inf)]),
+        "scale": scale,
+    }
+
+
+def test_a_refilled_workspace_holds_only_the_new_problem():
+    """Every step-dependent part of a reused workspace is overwritten, nothing carries over."""
+    rng = np.random.default_rng(7)
+    solver = PiqpDense()
+    for trial in range(20):
+        m = 1 + trial % 3  # the same sizes come back with other rows, box and weights
+        rows = RowBlock.from_rows(
+            [
+                BarrierRow(
+                    f"r{i}",
+                    float(rng.normal() * 1e3),
+                    float(rng.normal() * 1e2),
+                    rng.normal(size=3) * rng.choice([1e-3, 1.0, 1e4]),
+                    priority=float(rng.choice([1.0, 1000.0])),
+                )
+                for i in range(m)
+            ]
+        )
+        u_des = rng.uniform(U_MIN, U_MAX)
+        u_min, u_max = U_MIN * rng.uniform(0.5, 1.0), U_MAX * rng.uniform(0.5, 1.0)
+        weights = rng.uniform(0.5, 2.0, size=3)
+        reused = solver.workspace(m)
+        b = -(rows.Lf + GAMMA * rows.h)
+        fill_qp(reused, rows.Lg, b, rows.priority, u_des, u_min, u_max, weights, RHO)
+        assert reused is solver.workspace(m)
+        fresh = build_qp(rows, u_des, u_min, u_max, weights, RHO, GAMMA)
+        for name, array in expected_qp(rows, u_des, u_min, u_max, weights).items():
+            np.testing.assert_allclose(getattr(reused, name), array, rtol=1e-12, err_msg=name)
+            np.testing.assert_array_equal(getattr(fresh, name), getattr(reused, name), name)

@@ -6,8 +6,11 @@ on first use and afterwards only updated with what changed since its last solve:
 the linear cost, the rows and their bounds every time, the Hessian and the input
 box only when they differ (the Hessian holds the weights and the rows'
 priorities; the box moves only for the kinematic filter's yaw-rate bound). So no
-step pays for a setup after warm-up, and none for padding. PIQP takes no initial
-guess; ``result.x`` is a live view that the next solve overwrites, so it is copied.
+step pays for a setup after warm-up, and none for padding. It also keeps one set of
+problem arrays per size (:meth:`PiqpDense.workspace`), which the filter refills in
+place (:func:`rta.filter.qp.fill_qp`), so a step allocates none of the QP's
+matrices. PIQP takes no initial guess; ``result.x`` is a live view that the next
+solve overwrites, so it is copied.
 
 Settings: PIQP's own equilibration is off (``preconditioner_iter = 0``): the rows
 arrive scaled (:mod:`rta.filter.qp`), and it cost 30 % of the solve time here for
@@ -20,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import piqp
 
-from rta.filter.qp import QPProblem
+from rta.filter.qp import QPProblem, empty_qp
 
 __all__ = ["QPSolution", "PiqpDense"]
 
@@ -116,6 +119,21 @@ class PiqpDense:
     def __init__(self, max_iter: int = 100) -> None:
         self.max_iter = max_iter
         self._solvers: dict[int, _SizedSolver] = {}
+        self._workspaces: dict[int, QPProblem] = {}
+
+    def workspace(self, m: int) -> QPProblem:
+        """Reusable problem arrays for ``m`` rows, one set per size (from ``empty_qp``).
+
+        Fill them with :func:`rta.filter.qp.fill_qp` and pass them to :meth:`solve`:
+        a step then allocates none of the QP's matrices. They are overwritten by the
+        next fill of the same size, so nothing that outlives the step may keep them.
+        """
+        problem = self._workspaces.get(m)
+        if problem is None:
+            if len(self._workspaces) >= _MAX_CACHED_SIZES:
+                self._workspaces.clear()
+            problem = self._workspaces[m] = empty_qp(m)
+        return problem
 
     def solve(self, problem: QPProblem) -> QPSolution:
         """Solve one problem; never raises for numerical trouble, reports it instead."""

@@ -23,7 +23,15 @@ import numpy as np
 
 from rta.barriers.base import BarrierRow, RowBlock
 
-__all__ = ["QPProblem", "build_qp", "clip_to_box", "row_residuals", "closed_form"]
+__all__ = [
+    "QPProblem",
+    "build_qp",
+    "empty_qp",
+    "fill_qp",
+    "clip_to_box",
+    "row_residuals",
+    "closed_form",
+]
 
 _TINY_SCALE = 1e-12
 
@@ -88,28 +96,67 @@ def build_qp(
     gamma : float
         Class-K gain, ``alpha(h) = gamma h`` (1/s).
     """
-    m = len(block)
+    problem = empty_qp(len(block))
+    fill_qp(
+        problem,
+        block.Lg,
+        -(block.Lf + gamma * block.h),
+        block.priority,
+        u_des,
+        u_min,
+        u_max,
+        weights,
+        slack_weight,
+    )
+    return problem
+
+
+def empty_qp(m: int) -> QPProblem:
+    """The arrays of a QP with ``m`` rows, with the parts that never change filled in.
+
+    The slack block of ``G`` (the identity) and the slacks' bounds ``[0, inf)`` are
+    the same for every QP of this size; :func:`fill_qp` writes the rest, so a solver
+    can keep one problem per size and refill it every step instead of allocating.
+    """
     n = 3 + m
+    G = np.zeros((m, n), order="F")  # PIQP's dense interface takes Fortran order
+    G[:, 3:].flat[:: m + 1] = 1.0
+    z_max = np.empty(n)
+    z_max[3:] = np.inf
+    return QPProblem(np.zeros((n, n)), np.zeros(n), G, np.empty(m), np.zeros(n), z_max, np.empty(m))
+
+
+def fill_qp(
+    problem: QPProblem,
+    Lg: np.ndarray,
+    b: np.ndarray,
+    priority: np.ndarray,
+    u_des: np.ndarray,
+    u_min: np.ndarray,
+    u_max: np.ndarray,
+    weights: np.ndarray,
+    slack_weight: float,
+) -> None:
+    """Write the rows ``Lg u >= b`` (shapes (m, 3) and (m,)) and the cost into ``problem``.
+
+    ``problem`` comes from :func:`empty_qp` with the same ``m``; ``b`` is
+    ``-(L_f h + gamma h)``. Everything that depends on the step is overwritten:
+    the scaled rows, their bounds and scales, the cost and the input box.
+    """
     box = math.dist(u_max.tolist(), u_min.tolist())
-    b = -(block.Lf + gamma * block.h)
-    scale = np.sqrt((block.Lg * block.Lg).sum(axis=1))
+    scale = problem.scale
+    np.sqrt((Lg * Lg).sum(axis=1), out=scale)
     np.maximum(scale, np.abs(b) * (1.0 / box), out=scale)
     np.maximum(scale, _TINY_SCALE, out=scale)
-    H = np.zeros((n, n))
-    diagonal = H.reshape(-1)[:: n + 1]  # a view of H's diagonal
+    n = 3 + len(b)
+    diagonal = problem.H.reshape(-1)[:: n + 1]  # a view of H's diagonal
     diagonal[0:3] = 2.0 * weights
-    diagonal[3:] = (2.0 * slack_weight) * block.priority
-    G = np.zeros((m, n), order="F")  # PIQP's dense interface takes Fortran order
-    G[:, 0:3] = block.Lg / scale[:, None]
-    G[:, 3:].flat[:: m + 1] = 1.0
-    c = np.zeros(n)
-    c[0:3] = -2.0 * weights * u_des
-    z_min = np.zeros(n)
-    z_min[0:3] = u_min
-    z_max = np.empty(n)
-    z_max[0:3] = u_max
-    z_max[3:] = np.inf
-    return QPProblem(H, c, G, b / scale, z_min, z_max, scale)
+    np.multiply(priority, 2.0 * slack_weight, out=diagonal[3:])
+    np.divide(Lg, scale[:, None], out=problem.G[:, 0:3])
+    np.divide(b, scale, out=problem.lower)
+    np.multiply(weights, -2.0 * u_des, out=problem.c[0:3])
+    problem.z_min[0:3] = u_min
+    problem.z_max[0:3] = u_max
 
 
 def clip_to_box(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 
 from rta.barriers.base import RowBlock
 from rta.filter.piqp_backend import PiqpDense
-from rta.filter.qp import QPProblem, build_qp, clip_to_box
+from rta.filter.qp import QPProblem, clip_to_box, fill_qp
 from rta.filter.solution import check_solution
 
 __all__ = ["StepSolution", "solve_cbf_qp"]
@@ -110,16 +110,27 @@ def _solve_finite(
 ) -> StepSolution:
     """Steps 1-3 of the module docstring, for rows that are all finite."""
     m = len(block)
+    Lg = block.Lg
     margin = block.Lf + gamma * block.h
-    if m == 0 or (margin + block.Lg @ u_clipped).min() >= 0.0:
+    if m == 0 or (margin + Lg @ u_clipped).min() >= 0.0:
         return StepSolution(
             u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool), False
         )
     # the smallest L_g h u over the box: at its centre, minus |L_g h| times its half-widths
-    worst = margin + block.Lg @ (0.5 * (u_min + u_max)) - np.abs(block.Lg) @ (0.5 * (u_max - u_min))
+    worst = margin + Lg @ (0.5 * (u_min + u_max)) - np.abs(Lg) @ (0.5 * (u_max - u_min))
     can_bind = worst < 0.0
-    problem = build_qp(
-        block.subset(can_bind), u_clipped, u_min, u_max, weights, slack_weight, gamma
+    binds = np.flatnonzero(can_bind)
+    problem = solver.workspace(len(binds))
+    fill_qp(
+        problem,
+        Lg[binds],
+        -margin[binds],
+        block.priority[binds],
+        u_clipped,
+        u_min,
+        u_max,
+        weights,
+        slack_weight,
     )
     solution = solver.solve(problem)
     checked = check_solution(problem, solution.z)

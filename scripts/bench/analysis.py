@@ -244,13 +244,14 @@ def _filter_findings(doc: dict) -> list[dict]:
                 f"filter step, {tag}",
                 f"`solve_cbf_qp` takes {glue_total:.0f} µs, PIQP {piqp:.0f} of it: "
                 f"{glue:.0f} µs go to the finite, pass and can-bind tests on the step's "
-                f"`RowBlock`, one subset, `build_qp`, `check_solution` ({check or 0:.0f} µs) "
-                "and the binding mask: about 25 small numpy calls at 1-4 µs each (see the "
-                "idiom rows). Estimate: a lean pass needs ~20 µs.",
-                "Keep the rows in one preallocated (max_barriers + 8, 6) array and fill the "
-                "exact-size solver's `G`, `h_l` slices in place instead of building a "
-                "`QPProblem`; check only `u` and the binding rows' residuals; or move the "
-                "glue to compiled code.",
+                f"`RowBlock`, the rows that can bind, refilling the solver's arrays for "
+                f"their size (`fill_qp`), `check_solution` ({check or 0:.0f} µs) and the "
+                "binding mask: about 20 small numpy calls at 1-4 µs each (see the idiom "
+                "rows). Estimate: a lean pass needs ~20 µs.",
+                "Keep the rows in one preallocated (max_barriers + 8, 6) array; check only "
+                "`u` and the binding rows' residuals; or move the glue to compiled code "
+                "(refilling preallocated QP arrays instead of allocating them saved 3 %: "
+                "docs/optimisation.md, fifth round).",
             )
         if s is not None and tag in s["problems"]:
             row = s["problems"][tag]
