@@ -189,10 +189,16 @@ def test_lockstep_with_5_percent_loss_waits_out_each_lost_answer_and_goes_on(tmp
 
 
 def test_reordered_datagrams_change_nothing_that_matters(tmp_path):
-    """Lockstep; a fifth of the datagrams each way held back 2 ms, overtaken by the next."""
+    """Lockstep; a fifth of the datagrams each way held back 10 ms, overtaken by the next.
+
+    A held ATTITUDE is overtaken by the next step's only if the daemon's answer and the
+    autopilot's next step take less than the hold: 10 ms is several lockstep cycles
+    even on a machine where one takes 2 ms (on one such machine a 2 ms hold was never
+    overtaken).
+    """
     mission = with_sim(load_mission(CROSSING), duration_s=SHORT_S)
     flown = fly(
-        tmp_path, mission, lockstep=True, faults=both_ways(reorder=0.2, reorder_hold_s=0.002)
+        tmp_path, mission, lockstep=True, faults=both_ways(reorder=0.2, reorder_hold_s=0.010)
     )
     flown.report("reorder20_seed-crossing")
     assert flown.result["collision"] is False

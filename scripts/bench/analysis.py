@@ -472,9 +472,9 @@ def _daemon_findings(doc: dict) -> list[dict]:
                 f"for {e['median_us']:.0f}. The daemon's burst per setpoint is long enough to be "
                 "preempted by whatever else runs (see the machine table)." + gc_text,
                 "On the vehicle: give the daemon a core and a real-time priority (cpuset or "
-                "`os.sched_setaffinity`, `SCHED_FIFO`/`chrt`), and call `gc.freeze()` after "
-                "start-up so that a stray full collection does not walk the import-time "
-                "objects. Shorter bursts (the fixes here) shrink the exposure. On the "
+                "`os.sched_setaffinity`, `SCHED_FIFO`/`chrt`). (`rta daemon` already calls "
+                "`gc.freeze()` after start-up, so a full collection there does not walk the "
+                "import-time objects.) Shorter bursts (the fixes here) shrink the exposure. On the "
                 "shared 2-core VM this project was measured on, pinning alone did not help: "
                 "waking a process on the other virtual CPU cost as much as it saved "
                 "(docs/optimisation.md, fourth round).",
