@@ -23,6 +23,7 @@ def bench():
     sys.path.insert(0, str(SCRIPTS))
     try:
         import bench.analysis
+        import bench.capture
         import bench.cli
         import bench.daemon
         import bench.filter_step
@@ -210,3 +211,26 @@ def test_trees_loaded_from_elsewhere_are_refused(tmp_path):
     )
     assert run.returncode != 0
     assert "rta was imported from" in run.stderr, run.stderr
+
+
+def test_captured_problems_are_copies_that_later_steps_leave_alone(bench):
+    """The filter refills its QP arrays every step; what was captured must not change."""
+    import numpy as np
+
+    from rta.filter.safety_filter import SafetyFilter
+
+    scenario = bench.scenario
+    filt = SafetyFilter.from_mission(scenario.bench_mission("c3bf"))
+    with bench.capture.captured_problems() as seen:
+        filt.step(
+            0.0, scenario.STATE, scenario.U_DES, scenario.YAW_RATE_DES, scenario.snapshot(1, 1)
+        )
+        first = [array.copy() for array in seen[-1]]
+        other_command = scenario.U_DES + np.array([0.5, 0.05, -0.05])
+        filt.step(
+            0.02, scenario.STATE, other_command, scenario.YAW_RATE_DES, scenario.snapshot(1, 1)
+        )
+    assert len(seen) == 2 and seen[0].num_rows == seen[1].num_rows
+    assert not np.array_equal(seen[0].c, seen[1].c)  # the same size, refilled
+    for kept, array in zip(first, seen[0], strict=True):
+        np.testing.assert_array_equal(array, kept)
