@@ -12,7 +12,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from rta.filter.safety_filter import SafetyFilter
 
 SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
 
@@ -31,6 +34,7 @@ def bench():
         import bench.pipeline
         import bench.report
         import bench.scaling
+        import bench.scenario
         import bench.solvers
         import bench.stats
 
@@ -215,10 +219,6 @@ def test_trees_loaded_from_elsewhere_are_refused(tmp_path):
 
 def test_captured_problems_are_copies_that_later_steps_leave_alone(bench):
     """The filter refills its QP arrays every step; what was captured must not change."""
-    import numpy as np
-
-    from rta.filter.safety_filter import SafetyFilter
-
     scenario = bench.scenario
     filt = SafetyFilter.from_mission(scenario.bench_mission("c3bf"))
     with bench.capture.captured_problems() as seen:
