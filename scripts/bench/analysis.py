@@ -248,10 +248,10 @@ def _filter_findings(doc: dict) -> list[dict]:
                 f"their size (`fill_qp`), `check_solution` ({check or 0:.0f} µs) and the "
                 "binding mask: about 20 small numpy calls at 1-4 µs each (see the idiom "
                 "rows). Estimate: a lean pass needs ~20 µs.",
-                "Keep the rows in one preallocated (max_barriers + 8, 6) array; check only "
-                "`u` and the binding rows' residuals; or move the glue to compiled code "
-                "(refilling preallocated QP arrays instead of allocating them saved 3 %: "
-                "docs/optimisation.md, fifth round).",
+                "Move the glue to compiled code: a numba prototype of it took the glue from "
+                "about 109 to 27 µs with one barrier, but `import numba` adds about 0.3 s to "
+                "every daemon start. Within Python, refilling preallocated QP arrays instead "
+                "of allocating them saved 3 % (docs/optimisation.md, fifth round).",
             )
         if s is not None and tag in s["problems"]:
             row = s["problems"][tag]
