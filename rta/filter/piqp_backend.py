@@ -55,46 +55,47 @@ class QPSolution(NamedTuple):
 
 
 class _SizedSolver:
-    """One PIQP dense solver for problems of exactly one size."""
+    """One PIQP dense solver for problems of exactly ``m`` rows, and their workspace.
 
-    def __init__(self, problem: QPProblem, max_iter: int) -> None:
+    PIQP is set up by the first solve, with whatever problem of this size it gets.
+    """
+
+    def __init__(self, m: int, max_iter: int) -> None:
         self.solver = piqp.DenseSolver()
         self.solver.settings.max_iter = max_iter
         self.solver.settings.preconditioner_iter = 0
-        self.hessian_diagonal = problem.H.diagonal().tobytes()
-        self.box = problem.z_min[:3].tobytes() + problem.z_max[:3].tobytes()
-        self.solver.setup(
-            np.asfortranarray(problem.H),
-            problem.c,
-            None,
-            None,
-            np.asfortranarray(problem.G),
-            problem.lower,
-            np.full(problem.num_rows, np.inf),
-            problem.z_min,
-            problem.z_max,
-        )
-        self.fresh = True
+        self.workspace = empty_qp(m)
+        self.set_up = False
+        self.hessian_diagonal = self.box = b""
 
     def solve(self, problem: QPProblem) -> piqp.Status:
-        """Update what changed since the last solve and solve.
+        """Set up on the first call; afterwards update what changed since the last solve.
 
         The Hessian is diagonal and the slacks' bounds are always ``[0, inf)``
-        (:func:`rta.filter.qp.build_qp`), so the diagonal and the input box say
+        (:func:`rta.filter.qp.empty_qp`), so the diagonal and the input box say
         whether they changed; they are compared as bytes (exact, and a tenth of the
         cost of array comparisons; a ``-0.0`` for a ``0.0`` only costs an update).
         """
-        if self.fresh:
-            self.fresh = False
+        diagonal = problem.H.diagonal().tobytes()
+        box = problem.z_min[:3].tobytes() + problem.z_max[:3].tobytes()
+        if not self.set_up:
+            self.solver.setup(
+                np.asfortranarray(problem.H),
+                problem.c,
+                None,
+                None,
+                np.asfortranarray(problem.G),
+                problem.lower,
+                np.full(problem.num_rows, np.inf),
+                problem.z_min,
+                problem.z_max,
+            )
+            self.set_up = True
         else:
             H = z_min = z_max = None
-            diagonal = problem.H.diagonal().tobytes()
             if diagonal != self.hessian_diagonal:
-                self.hessian_diagonal = diagonal
                 H = np.asfortranarray(problem.H)
-            box = problem.z_min[:3].tobytes() + problem.z_max[:3].tobytes()
             if box != self.box:
-                self.box = box
                 z_min, z_max = problem.z_min, problem.z_max
             self.solver.update(
                 P=H,
@@ -104,6 +105,7 @@ class _SizedSolver:
                 x_l=z_min,
                 x_u=z_max,
             )
+        self.hessian_diagonal, self.box = diagonal, box
         return self.solver.solve()
 
 
@@ -119,31 +121,28 @@ class PiqpDense:
     def __init__(self, max_iter: int = 100) -> None:
         self.max_iter = max_iter
         self._solvers: dict[int, _SizedSolver] = {}
-        self._workspaces: dict[int, QPProblem] = {}
 
     def workspace(self, m: int) -> QPProblem:
-        """Reusable problem arrays for ``m`` rows, one set per size (from ``empty_qp``).
+        """Reusable problem arrays for ``m`` rows, kept with the solver of that size.
 
         Fill them with :func:`rta.filter.qp.fill_qp` and pass them to :meth:`solve`:
         a step then allocates none of the QP's matrices. They are overwritten by the
         next fill of the same size, so nothing that outlives the step may keep them.
         """
-        problem = self._workspaces.get(m)
-        if problem is None:
-            if len(self._workspaces) >= _MAX_CACHED_SIZES:
-                self._workspaces.clear()
-            problem = self._workspaces[m] = empty_qp(m)
-        return problem
+        return self._sized(m).workspace
 
-    def solve(self, problem: QPProblem) -> QPSolution:
-        """Solve one problem; never raises for numerical trouble, reports it instead."""
-        m = problem.num_rows
-        start = time.perf_counter()
+    def _sized(self, m: int) -> _SizedSolver:
         sized = self._solvers.get(m)
         if sized is None:
             if len(self._solvers) >= _MAX_CACHED_SIZES:
                 self._solvers.clear()
-            sized = self._solvers[m] = _SizedSolver(problem, self.max_iter)
+            sized = self._solvers[m] = _SizedSolver(m, self.max_iter)
+        return sized
+
+    def solve(self, problem: QPProblem) -> QPSolution:
+        """Solve one problem; never raises for numerical trouble, reports it instead."""
+        start = time.perf_counter()
+        sized = self._sized(problem.num_rows)
         status = sized.solve(problem)
         elapsed = time.perf_counter() - start
         result = sized.solver.result
@@ -156,5 +155,5 @@ class PiqpDense:
         )
 
     def reset(self) -> None:
-        """Forget every set-up solver (after a failure, the next solve starts fresh)."""
+        """Forget every solver and workspace (after a failure, the next solve starts fresh)."""
         self._solvers.clear()

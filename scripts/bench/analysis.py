@@ -246,8 +246,8 @@ def _filter_findings(doc: dict) -> list[dict]:
                 f"{glue:.0f} µs go to the finite, pass and can-bind tests on the step's "
                 f"`RowBlock`, the rows that can bind, refilling the solver's arrays for "
                 f"their size (`fill_qp`), `check_solution` ({check or 0:.0f} µs) and the "
-                "binding mask: about 20 small numpy calls at 1-4 µs each (see the idiom "
-                "rows). Estimate: a lean pass needs ~20 µs.",
+                "binding mask: some 60 small numpy calls (counted in the code) at 1-4 µs "
+                "each (see the idiom rows). Estimate: a lean pass needs ~20 µs.",
                 "Move the glue to compiled code: a numba prototype of it took the glue from "
                 "about 109 to 27 µs with one barrier, but `import numba` adds about 0.3 s to "
                 "every daemon start. Within Python, refilling preallocated QP arrays instead "
