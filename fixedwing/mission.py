@@ -321,7 +321,9 @@ class RTA(_Section):
         60.0, description="an object enters the QP when it could be reached this soon"
     )
     stale_after_s: Positive = Field(
-        0.5, description="own state older than this (vehicle clock): answer nothing, report"
+        0.5,
+        description="own state older than this (vehicle clock), or a vehicle clock stopped"
+        " this long (wall clock): answer nothing, report",
     )
     track_timeout_s: Positive = Field(
         5.0, description="drop an ADS-B track not heard for this long"

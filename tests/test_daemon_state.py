@@ -764,3 +764,60 @@ def test_each_unusable_setpoint_says_why_in_full(field, value, text):
     setattr(msg, field, value)
     (report,) = core.handle(over_the_wire(msg))
     assert report.text == text, "whole: a STATUSTEXT holds 50 bytes"
+
+
+def test_a_setpoint_overtaken_by_a_newer_one_is_not_answered():
+    """A reordered older ATTITUDE_TARGET would reach the autopilot after the newer one's
+    answer and replace it; one stamped the same is a retransmission and is answered."""
+    core = ready_core(t_ms=1000)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1040)))
+    assert core.handle(setpoint(1020)) == [], "late: no answer, no report"
+    assert core.counters["setpoint_out_of_order"] == 1
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1040))), "a retransmission"
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1060)))
+    assert core.counters["setpoints_answered"] == 3
+
+
+def test_after_a_reboot_the_new_clocks_setpoints_are_answered():
+    wall = _Clock()
+    core = RTACore(load_mission(MISSION_PATH), clock=wall)
+    for msg in [*origin_messages(), *state(60_000)]:
+        core.handle(msg)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(60_000)))
+    wall.now_s += CLOCK_JUMP_SILENCE_S
+    for t_ms in (200, 220, 240):  # the rebooted autopilot's first messages
+        core.handle(state(t_ms)[0])
+    assert core.own.clock_resets == 1
+    for msg in [*origin_messages(), *state(260)]:
+        core.handle(msg)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(260)))
+    assert core.counters["setpoint_out_of_order"] == 0
+
+
+def test_a_stopped_autopilot_clock_holds_the_setpoints_until_it_moves_again():
+    """Telemetry and setpoints repeated with the same stamp look fresh on the vehicle's
+    clock for ever: after ``stale_after_s`` of wall time without it moving, hold."""
+    wall = _Clock()
+    core = RTACore(load_mission(MISSION_PATH), clock=wall)
+    for msg in [*origin_messages(), *state(1000)]:
+        core.handle(msg)
+    stale_after_s = core.stale_after_s
+    answered_for_s = []
+    reports = []
+    for _ in range(40):  # 1.6 s of a frozen autopilot at 25 Hz
+        for msg in state(1000):
+            assert core.handle(msg) == []
+        replies = core.handle(setpoint(1000))
+        if "SET_ATTITUDE_TARGET" in kinds(replies):
+            answered_for_s.append(wall.now_s - 10.0)
+        reports += [m.text for m in replies if m.get_type() == "STATUSTEXT"]
+        wall.now_s += 0.04
+    assert stale_after_s == 0.5
+    assert len(answered_for_s) == 13 and max(answered_for_s) <= stale_after_s
+    assert reports == ["RTA holding: autopilot clock stopped 0.52 s"]
+    assert core.counters["held_clock_stopped"] == 40 - 13
+
+    for msg in state(1020):  # the clock moves again: answered again at once
+        core.handle(msg)
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1020)))
+    assert core.holding is None

@@ -16,15 +16,22 @@ state and the traffic. :meth:`RTACore.summary` is every counter by reason.
 
 For each ATTITUDE_TARGET (DESIGN.md section 6): once the NED origin is known and
 the own state is complete and no older than ``rta.stale_after_s`` on the vehicle's
-clock, the setpoint is filtered and a SET_ATTITUDE_TARGET for the autopilot is
-returned, echoing its ``time_boot_ms``. Otherwise nothing is returned, so the
-autopilot's own failsafe acts; the reason is counted, logged and reported once
-per episode in a STATUSTEXT. NAMED_VALUE_INT ``RTA_INFEAS`` carries the running
-count of infeasible setpoints (each setpoint time counted once) whenever it grows.
+clock, and that clock has moved within ``rta.stale_after_s`` of wall time, the
+setpoint is filtered and a SET_ATTITUDE_TARGET for the autopilot is returned,
+echoing its ``time_boot_ms``. Otherwise nothing is returned, so the autopilot's
+own failsafe acts; the reason is counted, logged and reported once per episode in
+a STATUSTEXT. A setpoint stamped earlier than one already received (a reordered
+datagram) is not answered: its answer would overtake the newer one's at the
+autopilot (``setpoint_out_of_order``). One stamped the same is answered again, as
+a retransmission whose first answer may have been lost. NAMED_VALUE_INT
+``RTA_INFEAS`` carries the running count of infeasible setpoints (each setpoint
+time counted once) whenever it grows.
 """
 
 import logging
+import time
 from collections import Counter
+from collections.abc import Callable
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -82,9 +89,11 @@ class RTACore:
     ----------
     mission : Mission
         The mission file (filter, vehicle, map, identities).
+    clock : callable, optional
+        Monotonic wall clock (s), for the vehicle clock's checks; for tests.
     """
 
-    def __init__(self, mission: Mission) -> None:
+    def __init__(self, mission: Mission, clock: Callable[[], float] = time.monotonic) -> None:
         self.mission = mission
         ids = mission.mavlink
         self.system_id = ids.system_id
@@ -92,7 +101,7 @@ class RTACore:
         self.thrust_map = mission.vehicle.thrust.thrust_map()
         self.encoder = mavlink2.MAVLink(None, ids.system_id, ids.rta_component_id)
         self.source: SetpointSource = AutopilotSetpoints(self.thrust_map)
-        self.own = OwnState()
+        self.own = OwnState(clock)
         self.traffic = TrafficTable(mission.rta.max_tracks, mission.rta.track_timeout_s)
         self.stale_after_s = mission.rta.stale_after_s
         self.origin: GeodeticOrigin | None = None
@@ -101,6 +110,7 @@ class RTACore:
         self.infeasible_steps = 0
         self.last_answer: Answer | None = None
         self.holding: str | None = None
+        self._newest_setpoint_ms: int | None = None
         self._last_infeasible_ms: int | None = None
         self._intervening = False
         self._reported_ms: dict[str, int] = {}
@@ -141,6 +151,7 @@ class RTACore:
                 )
                 self.traffic.set_origin(None)
                 self.origin = self.filter = None
+                self._newest_setpoint_ms = None
         if kind in _OWN_STATE_TYPES:
             if not self.own.offer(msg):
                 self.count("bad_own_state", f"{kind} rejected: {dict(self.own.rejected)}")
@@ -155,6 +166,15 @@ class RTACore:
                     return []
                 text = _SETPOINT_PROBLEMS.get(why, why)
                 return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA bad setpoint: {text}")]
+            newest_ms = self._newest_setpoint_ms
+            if newest_ms is not None and setpoint.time_boot_ms < newest_ms:
+                self.count(
+                    "setpoint_out_of_order",
+                    f"{kind} at {setpoint.time_boot_ms / 1000:.3f} s ignored: "
+                    f"one at {newest_ms / 1000:.3f} s came first",
+                )
+                return []
+            self._newest_setpoint_ms = setpoint.time_boot_ms
             return self.answer(setpoint)
         return []
 
@@ -219,6 +239,9 @@ class RTACore:
             if sample.age_s >= 0.0:
                 return self.hold("stale_state", f"own state {sample.age_s:.2f} s old")
             return self.hold("stale_state", f"setpoint {-sample.age_s:.2f} s behind the state")
+        stopped_s = self.own.clock_stopped_s()
+        if stopped_s > self.stale_after_s:
+            return self.hold("clock_stopped", f"autopilot clock stopped {stopped_s:.2f} s")
         if self.holding is not None:
             log.info("filtering again (was holding: %s)", self.holding)
             self.holding = None

@@ -18,7 +18,16 @@ until then those messages are refused (``"behind"``, ``"ahead"``). One message
 stamped far in the past or the future, or a burst of them (misrouted, replayed or
 forged, or another vehicle with the same ids) would otherwise wipe the state and
 the traffic as a "reboot", or move the clock so far that every genuine message
-after it looked like one. The wall clock is used only for this silence.
+after it looked like one.
+
+The wall clock is used for this silence and for one more check: a vehicle clock
+that has stopped (an autopilot, or a link relay, repeating the same stamped
+messages) would make every sample look fresh. :meth:`OwnState.clock_stopped_s`
+is the wall time since the vehicle clock last moved forward, for the core to hold
+on. A setpoint's own stamp moves the clock, so a live autopilot's next setpoint
+always finds it just moved, whatever the speed of the run (lockstep included):
+only a setpoint stamped no later than what arrived long ago, in wall time, is
+held.
 """
 
 import math
@@ -73,6 +82,7 @@ class OwnState:
         self._airspeed: tuple[float, float] | None = None
         self._jump: tuple[float, int] | None = None
         self._last_on_clock = -math.inf  # wall time of the last message on the clock
+        self._last_advance = -math.inf  # wall time the vehicle clock last moved forward
 
     def check_time(self, time_boot_ms: int) -> str:
         """Judge one message's vehicle time against the clock and advance it.
@@ -92,7 +102,9 @@ class OwnState:
         if not math.isfinite(latest) or abs(t - latest) <= _CLOCK_RESET_S:
             self._jump = None
             self._last_on_clock = now
-            self.latest_vehicle_time_s = max(latest, t)
+            if t > latest:
+                self.latest_vehicle_time_s = t
+                self._last_advance = now
             return "ok"
         seen = self._jump
         count = seen[1] + 1 if seen is not None and abs(t - seen[0]) <= _CLOCK_RESET_S else 1
@@ -102,14 +114,24 @@ class OwnState:
         if t < latest:
             self._reset()
             self.clock_resets += 1
-            self._last_on_clock = now
+            self._last_on_clock = self._last_advance = now
             self.latest_vehicle_time_s = t
             return "reset"
         self._jump = None
         self.clock_jumps_ahead += 1
-        self._last_on_clock = now
+        self._last_on_clock = self._last_advance = now
         self.latest_vehicle_time_s = t
         return "ok"
+
+    def clock_stopped_s(self) -> float:
+        """Wall time (s) since the vehicle clock last moved forward; 0 before any message.
+
+        A message stamped with the time already held does not move the clock: a
+        vehicle repeating the same stamp is not getting any younger.
+        """
+        if not math.isfinite(self._last_advance):
+            return 0.0
+        return self._clock() - self._last_advance
 
     def offer(self, msg: mavlink2.MAVLink_message) -> bool:
         """Take an ATTITUDE, LOCAL_POSITION_NED or VFR_HUD from the autopilot.
