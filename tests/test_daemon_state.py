@@ -334,6 +334,18 @@ def test_a_report_without_velocity_is_kept_still_and_counted():
     assert table.degraded == Counter({"no_velocity": 1})
 
 
+def test_a_pressure_altitude_is_used_as_it_is_and_counted():
+    table = table_at(ORIGIN)
+    qnh = mavlink2.ADSB_ALTITUDE_TYPE_PRESSURE_QNH
+    pressure = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, altitude_type=qnh)
+    assert table.offer(pressure, 1.0, None) is None, "kept"
+    geometric = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, icao=ICAO + 1)
+    assert table.offer(geometric, 1.0, None) is None
+    assert table.degraded == Counter({"pressure_altitude": 1}), "the geometric one is not counted"
+    positions = table.snapshot(1.0).position_ned_m
+    np.testing.assert_allclose(positions[0], positions[1], atol=1e-9)
+
+
 def test_the_core_counts_traffic_rejections_by_reason():
     core = ready_core()
     for fields, count in (({"heading": 36000}, 2), ({"lat": 2_000_000_000}, 1), ({"tslc": 50}, 3)):
@@ -745,9 +757,11 @@ def test_reports_kept_without_a_velocity_reach_the_daemons_counters():
     snapshot = core.traffic.snapshot(core.own.latest_vehicle_time_s)
     first = snapshot.velocity_ned_mps[snapshot.icao.tolist().index(ICAO)]
     assert first[2] == 0.0, "an unflagged vertical speed is not used"
+    core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, icao=ICAO + 3, altitude_type=0))
     summary = core.summary()
     assert summary["adsb_no_vertical_velocity"] == 2
     assert summary["adsb_no_velocity"] == 1
+    assert summary["adsb_pressure_altitude"] == 1
 
 
 @pytest.mark.parametrize(

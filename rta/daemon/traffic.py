@@ -14,7 +14,11 @@ from the far past, and a new track when the table is full and the newcomer is
 farther away than every track already held (a flood of far-away addresses cannot
 push out a nearby intruder). Reports without valid heading or speed are kept as
 tracks with zero velocity in that plane and counted as ``no_velocity`` (horizontal)
-or ``no_vertical_velocity``.
+or ``no_vertical_velocity``. A report whose ``altitude_type`` is not geometric (GNSS)
+is a barometric (QNH) altitude, which can differ from the geometric one by tens of
+metres (about 8 m per hPa of error in the pressure reference, plus the temperature's
+departure from the standard atmosphere); nothing on the link gives the correction,
+so it is used as it is and counted as ``pressure_altitude``.
 
 Storage is a fixed set of NumPy arrays of ``rta.max_tracks`` rows, so memory is
 bounded. The live tracks are kept in the first rows (a track that goes is replaced
@@ -99,6 +103,8 @@ class TrafficTable:
             return "too_old"
         position = self.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.altitude / 1000.0)
         velocity = self._velocity_of(msg)
+        if msg.altitude_type != mavlink2.ADSB_ALTITUDE_TYPE_GEOMETRIC:
+            self.degraded["pressure_altitude"] += 1
         row = self._rows.get(msg.ICAO_address)
         if row is None:
             row = self._new_row(position, own_position_ned_m, t_s)
