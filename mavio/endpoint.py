@@ -203,6 +203,20 @@ class MavEndpoint:
             raise ValueError(f"send on closed MAVLink endpoint {self.url.text!r}")
         self.mav.send(msg)
 
+    def forward(self, msg: mavlink2.MAVLink_message) -> None:
+        """Write a received message's frame as it arrived to every current peer.
+
+        For routing between two links: nothing is re-packed or re-signed, so the
+        receiver sees the original sender's ids, sequence number and signature.
+        Counted like :meth:`send`.
+
+        Raises
+        ------
+        ValueError
+            If the endpoint is closed.
+        """
+        self._write(bytes(msg.get_msgbuf()))
+
     def _write(self, buf: bytes) -> None:
         if self._transport is None:
             raise ValueError(f"send on closed MAVLink endpoint {self.url.text!r}")

@@ -53,11 +53,6 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     from rta.daemon import DaemonOptions, RTADaemon
     from sim_autopilot.cli import signing_key_for
 
-    if args.upstream:
-        raise ConfigError(
-            "--upstream (inline mode between an offboard controller and the autopilot) "
-            "is not implemented yet"
-        )
     mission = _mission(args)
     daemon = RTADaemon(
         mission,
@@ -65,6 +60,7 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
             autopilot_url=args.autopilot or mission.mavlink.rta_url,
             log_dir=Path(args.log_dir) if args.log_dir else None,
             signing_key=signing_key_for(mission),
+            upstream_url=args.upstream,
         ),
     )
     for signum in (signal.SIGINT, signal.SIGTERM):

@@ -835,3 +835,87 @@ def test_a_stopped_autopilot_clock_holds_the_setpoints_until_it_moves_again():
         core.handle(msg)
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1020)))
     assert core.holding is None
+
+
+def controller_setpoint(t_ms, u_des=(0.0, 0.0, 0.0), target=(1, 1)):
+    """An offboard controller's SET_ATTITUDE_TARGET (its own clock), as a socket delivers it."""
+    encoder = mavlink2.MAVLink(None, 1, 196)
+    msg = encoder.set_attitude_target_encode(
+        t_ms, *target, 128, [1.0, 0.0, 0.0, 0.0], u_des[1], u_des[2], 0.0, 0.45
+    )
+    return over_the_wire(msg, component_id=196)
+
+
+def inline_core(t_ms=1000):
+    core = RTACore(load_mission(MISSION_PATH), inline=True)
+    for msg in [*origin_messages(), *state(t_ms)]:
+        assert core.handle(msg) == []
+    return core
+
+
+def test_inline_a_controller_setpoint_is_answered_at_the_vehicles_time():
+    """The controller's stamp is on its own clock: the command carries the vehicle time of
+    the newest telemetry, so the autopilot can judge its freshness."""
+    core = inline_core(t_ms=1000)
+    replies = core.handle_upstream(controller_setpoint(7_200_000, (0.5, 0.1, 0.05)))
+    (command,) = [m for m in replies if m.get_type() == "SET_ATTITUDE_TARGET"]
+    assert command.time_boot_ms == 1000
+    assert (command.target_system, command.target_component) == (1, 1)
+    assert command.body_roll_rate == pytest.approx(
+        0.1
+    ) and command.body_pitch_rate == pytest.approx(0.05)
+    np.testing.assert_allclose(core.last_answer.setpoint.u_des[1:], [0.1, 0.05], rtol=1e-6)
+    for msg in state(1020):
+        core.handle(msg)
+    (command,) = [
+        m
+        for m in core.handle_upstream(controller_setpoint(7_200_010))
+        if m.get_type() == "SET_ATTITUDE_TARGET"
+    ]
+    assert command.time_boot_ms == 1020
+    assert core.counters["setpoints_answered"] == 2
+
+
+def test_inline_the_autopilots_own_setpoint_is_not_answered():
+    core = inline_core()
+    assert core.handle(setpoint(1000)) == []
+    assert core.counters["setpoints_answered"] == 0
+
+
+def test_inline_setpoints_for_another_vehicle_are_dropped():
+    core = inline_core()
+    for target in ((2, 1), (1, 191)):
+        assert core.handle_upstream(controller_setpoint(5000, target=target)) == []
+    assert core.counters["upstream_wrong_target"] == 2
+    assert "SET_ATTITUDE_TARGET" in kinds(
+        core.handle_upstream(controller_setpoint(5000, target=(1, 0)))
+    )
+
+
+def test_inline_late_controller_setpoints_are_refused_but_a_restarted_controller_is_served():
+    core = inline_core()
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(50_000)))
+    assert core.handle_upstream(controller_setpoint(49_990)) == []
+    assert core.counters["setpoint_out_of_order"] == 1
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(50_000)))
+    assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(120))), (
+        "a stamp far behind the newest is a restarted controller"
+    )
+    assert core.counters["setpoint_out_of_order"] == 1
+
+
+def test_inline_without_telemetry_the_setpoint_is_held():
+    core = RTACore(load_mission(MISSION_PATH), inline=True)
+    (report,) = core.handle_upstream(controller_setpoint(5000))
+    assert report.get_type() == "STATUSTEXT"
+    assert report.text == "RTA holding: no autopilot telemetry yet"
+    assert core.counters["held_no_state"] == 1
+
+
+def test_inline_a_bad_controller_setpoint_is_refused_and_said_so():
+    core = inline_core()
+    msg = controller_setpoint(5000)
+    msg.thrust = 1.5
+    (report,) = core.handle_upstream(msg)
+    assert report.text == "RTA bad setpoint: thrust outside 0..1"
+    assert core.summary()["setpoint_thrust_out_of_range"] == 1

@@ -19,7 +19,6 @@ Relay-based faults (loss, delay, silenced telemetry, ADS-B drop-outs) live elsew
 import ast
 import datetime
 import json
-import math
 import os
 import re
 import signal
@@ -38,9 +37,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.mission import Mission, load_mission
 from mavio import MavEndpoint
 from rta.loopback import free_udp_port, write_mission
-from sim_autopilot import telemetry
 from sim_autopilot.autopilot import RETRY_WAIT_S, RTA_SILENCE_S
 from sim_autopilot.flight import Flight
+from tests.support.peers import ScriptedAutopilot
 
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "uav-oncoming-25.yaml"
 ACCEPTED = "RTA setpoints accepted"
@@ -451,71 +450,21 @@ def test_setpoints_from_a_wrong_component_or_system_are_ignored(tmp_path, childr
 # An autopilot whose clock stops
 
 
-class FrozenClockAutopilot:
-    """The autopilot's side of the link, played by the test: state and setpoints at 50 Hz.
-
-    Its clock can be stopped (:attr:`clock_moves`), so that every message repeats the
-    same ``time_boot_ms``, as a hung autopilot or a replaying relay would. Every
-    SET_ATTITUDE_TARGET and STATUSTEXT from the daemon is kept with its arrival time.
-    """
-
-    PERIOD_S = 0.02
-
-    def __init__(self, mission: Mission) -> None:
-        port = int(mission.mavlink.autopilot_url.rsplit(":", 1)[1])
-        self.ep = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
-        self.origin = mission.origin.geodetic()
-        self.thrust_map = mission.vehicle.thrust.thrust_map()
-        initial = mission.vehicle.initial
-        self.x = np.array([*initial.position_ned_m, 0.0, 0.0, math.radians(initial.yaw_deg),
-                           initial.speed_mps])  # fmt: skip
-        self.t_ms = 1000
-        self.clock_moves = True
-        self.answers: list[float] = []
-        self.texts: list[tuple[float, str]] = []
-
-    def fly(self, duration_s: float) -> None:
-        """Send one step's messages every PERIOD_S for ``duration_s``, reading replies."""
-        end = time.monotonic() + duration_s
-        while time.monotonic() < end:
-            if self.clock_moves:
-                self.t_ms += round(self.PERIOD_S * 1000)
-            mav = self.ep.mav
-            messages = telemetry.origin_messages(mav, self.origin, self.t_ms * 1000)
-            messages += telemetry.state_messages(
-                mav, self.t_ms, self.x, np.zeros(3), self.thrust_map.trim, self.origin
-            )
-            messages.append(
-                telemetry.attitude_target(mav, self.t_ms, self.x, np.zeros(3), 0.0, self.thrust_map)
-            )
-            for msg in messages:
-                self.ep.send(msg)
-            step_end = time.monotonic() + self.PERIOD_S
-            while (left := step_end - time.monotonic()) > 0:
-                for msg in self.ep.poll(left):
-                    if msg.get_type() == "SET_ATTITUDE_TARGET":
-                        self.answers.append(time.monotonic())
-                    elif msg.get_type() == "STATUSTEXT":
-                        self.texts.append((time.monotonic(), msg.text))
-
-    def answered_between(self, t0: float, t1: float) -> int:
-        return sum(t0 <= t < t1 for t in self.answers)
-
-
 def test_a_stopped_autopilot_clock_stops_the_answers_until_it_moves_again(tmp_path, children):
     """Messages that repeat one stamp look fresh on the vehicle's clock for ever: the
     daemon stops answering ``stale_after_s`` of wall time after the clock last moved,
     says why, and answers again as soon as it moves."""
     config, mission = mission_file(tmp_path, duration_s=10.0)
     stale_after_s = mission.rta.stale_after_s
-    autopilot = FrozenClockAutopilot(mission)
+    autopilot = ScriptedAutopilot(mission)
+    answers = autopilot.heard
     try:
         daemon = start_daemon(children, tmp_path, config)
         end = time.monotonic() + START_S
-        while len(autopilot.answers) < 10 and time.monotonic() < end:
+        while len(answers.of_type("SET_ATTITUDE_TARGET")) < 10 and time.monotonic() < end:
             autopilot.fly(0.1)
             assert daemon.popen.poll() is None, daemon.tail()
-        assert len(autopilot.answers) >= 10, f"the daemon did not answer:\n{daemon.tail()}"
+        assert len(answers.of_type("SET_ATTITUDE_TARGET")) >= 10, daemon.tail()
 
         autopilot.clock_moves = False
         stopped = time.monotonic()
@@ -524,13 +473,16 @@ def test_a_stopped_autopilot_clock_stops_the_answers_until_it_moves_again(tmp_pa
         moving_again = time.monotonic()
         autopilot.fly(0.5)
     finally:
-        autopilot.ep.close()
+        autopilot.close()
 
-    assert autopilot.answered_between(stopped, stopped + 0.5 * stale_after_s) > 0
-    held = autopilot.answered_between(stopped + 2 * stale_after_s, moving_again)
+    def answered(t0, t1):
+        return sum(t0 <= t < t1 for t in answers.times_of("SET_ATTITUDE_TARGET"))
+
+    assert answered(stopped, stopped + 0.5 * stale_after_s) > 0
+    held = answered(stopped + 2 * stale_after_s, moving_again)
     assert held == 0, f"{held} setpoints answered on a clock stopped for over {stale_after_s} s"
-    assert autopilot.answered_between(moving_again, time.monotonic()) > 0, "answering again"
-    texts = [text for t, text in autopilot.texts if stopped <= t < moving_again]
+    assert answered(moving_again, time.monotonic()) > 0, "answering again"
+    texts = [m.text for t, m in answers.messages if m.get_type() == "STATUSTEXT" and t >= stopped]
     assert any(text.startswith("RTA holding: autopilot clock stopped") for text in texts), texts
     assert daemon.count("autopilot clock stopped") == 1, daemon.tail()
     assert daemon.count("filtering again (was holding: clock_stopped)") == 1

@@ -73,6 +73,30 @@ def test_mav_send_helpers_go_through_the_endpoint(endpoints):
     assert client.counters["tx_messages"] == 1
 
 
+def test_a_forwarded_frame_arrives_as_it_was_sent_signature_included(endpoints):
+    """A router passes frames on unchanged: the receiver sees the first sender's ids,
+    sequence number and signature, and verifies the signature with the shared key."""
+    key = bytes(range(32))
+    router_in = endpoints("udpin:127.0.0.1:0", 1, 191, signing_key=key)
+    autopilot = endpoints(f"udpout:127.0.0.1:{router_in.local_address[1]}", 1, 1, signing_key=key)
+    controller = endpoints("udpin:127.0.0.1:0", 1, 196, signing_key=key)
+    router_out = endpoints(
+        f"udpout:127.0.0.1:{controller.local_address[1]}", 1, 191, signing_key=key
+    )
+    for _ in range(3):
+        autopilot.send(autopilot.mav.attitude_encode(1234, 0.1, -0.2, 0.3, 0.0, 0.0, 0.0))
+    received = receive(router_in, n=3)
+    assert len(received) == 3
+    for msg in received:
+        router_out.forward(msg)
+    forwarded = receive(controller, n=3)
+    assert [bytes(m.get_msgbuf()) for m in forwarded] == [bytes(m.get_msgbuf()) for m in received]
+    assert [(m.get_srcSystem(), m.get_srcComponent()) for m in forwarded] == [(1, 1)] * 3
+    assert [m.get_seq() for m in forwarded] == [0, 1, 2]
+    assert controller.counters["rx_messages"] == 3 and controller.counters["rx_bad_signature"] == 0
+    assert router_out.counters["tx_messages"] == 3
+
+
 def test_udpin_answers_every_peer(endpoints):
     server = endpoints("udpin:127.0.0.1:0")
     port = server.local_address[1]

@@ -26,9 +26,19 @@ autopilot (``setpoint_out_of_order``). One stamped the same is answered again, a
 a retransmission whose first answer may have been lost. NAMED_VALUE_INT
 ``RTA_INFEAS`` carries the running count of infeasible setpoints (each setpoint
 time counted once) whenever it grows.
+
+Inline mode (``inline=True``, ``rta daemon --upstream URL``): the setpoints are the
+offboard controller's SET_ATTITUDE_TARGET, handed over by :meth:`RTACore.handle_upstream`,
+and the autopilot's ATTITUDE_TARGET only moves the vehicle clock. The controller
+stamps its setpoints on its own clock, so that stamp only orders them (one more than
+2 s behind the newest is a restarted controller, not a late datagram); each is
+filtered at the vehicle time of the newest autopilot message, and the command to the
+autopilot carries that time, so the autopilot judges its freshness on its own clock.
 """
 
+import dataclasses
 import logging
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -42,7 +52,12 @@ from fixedwing.mission import Mission
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
 from rta.daemon.own_state import OwnState
-from rta.daemon.setpoints import AutopilotSetpoints, DesiredSetpoint, SetpointSource
+from rta.daemon.setpoints import (
+    AutopilotSetpoints,
+    ControllerSetpoints,
+    DesiredSetpoint,
+    SetpointSource,
+)
 from rta.daemon.traffic import TrafficTable
 from rta.filter.safety_filter import FilterResult, SafetyFilter
 
@@ -70,6 +85,8 @@ _AUTOPILOT_ONLY = _OWN_STATE_TYPES | {
     "GLOBAL_POSITION_INT",
 }
 _TYPE_MASK = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+#: A setpoint stamped further behind the newest one (ms) comes from a restarted sender.
+_RESTART_BEHIND_MS = 2000
 
 
 class Answer:
@@ -91,16 +108,27 @@ class RTACore:
         The mission file (filter, vehicle, map, identities).
     clock : callable, optional
         Monotonic wall clock (s), for the vehicle clock's checks; for tests.
+    inline : bool
+        Inline mode: filter the offboard controller's SET_ATTITUDE_TARGET
+        (:meth:`handle_upstream`) instead of the autopilot's ATTITUDE_TARGET.
     """
 
-    def __init__(self, mission: Mission, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        clock: Callable[[], float] = time.monotonic,
+        inline: bool = False,
+    ) -> None:
         self.mission = mission
         ids = mission.mavlink
         self.system_id = ids.system_id
         self.autopilot_component_id = ids.autopilot_component_id
         self.thrust_map = mission.vehicle.thrust.thrust_map()
         self.encoder = mavlink2.MAVLink(None, ids.system_id, ids.rta_component_id)
-        self.source: SetpointSource = AutopilotSetpoints(self.thrust_map)
+        self.inline = inline
+        self.source: SetpointSource = (
+            ControllerSetpoints(self.thrust_map) if inline else AutopilotSetpoints(self.thrust_map)
+        )
         self.own = OwnState(clock)
         self.traffic = TrafficTable(mission.rta.max_tracks, mission.rta.track_timeout_s)
         self.stale_after_s = mission.rta.stale_after_s
@@ -158,25 +186,60 @@ class RTACore:
         elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
             self._set_origin(msg)
         elif kind == self.source.message_type:
-            setpoint = self.source.offer(msg)
-            if setpoint is None:
-                why = self.source.last_rejection or "unusable"
-                self.count("bad_setpoint", f"{kind} rejected: {why}")
-                if not self._report_due("bad_setpoint", msg.time_boot_ms):
-                    return []
-                text = _SETPOINT_PROBLEMS.get(why, why)
-                return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA bad setpoint: {text}")]
-            newest_ms = self._newest_setpoint_ms
-            if newest_ms is not None and setpoint.time_boot_ms < newest_ms:
-                self.count(
-                    "setpoint_out_of_order",
-                    f"{kind} at {setpoint.time_boot_ms / 1000:.3f} s ignored: "
-                    f"one at {newest_ms / 1000:.3f} s came first",
-                )
-                return []
-            self._newest_setpoint_ms = setpoint.time_boot_ms
-            return self.answer(setpoint)
+            return self._setpoint(msg)
         return []
+
+    def handle_upstream(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
+        """Act on one SET_ATTITUDE_TARGET from the offboard controller (``inline`` only).
+
+        Returns what to send: the filtered command for the autopilot first, then any
+        reports; or nothing (or a report) when the setpoint is held or refused. A
+        setpoint addressed to another vehicle or component is counted
+        (``upstream_wrong_target``) and dropped.
+        """
+        self.last_answer = None
+        if msg.target_system != self.system_id or msg.target_component not in (
+            0,
+            self.autopilot_component_id,
+        ):
+            self.count(
+                "upstream_wrong_target",
+                f"SET_ATTITUDE_TARGET for {msg.target_system}/{msg.target_component} dropped",
+            )
+            return []
+        return self._setpoint(msg)
+
+    def _setpoint(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
+        """Check, order and answer one setpoint message of :attr:`source`."""
+        kind = msg.get_type()
+        latest_s = self.own.latest_vehicle_time_s
+        vehicle_ms = round(latest_s * 1000.0) if math.isfinite(latest_s) else None
+        setpoint = self.source.offer(msg)
+        if setpoint is None:
+            why = self.source.last_rejection or "unusable"
+            self.count("bad_setpoint", f"{kind} rejected: {why}")
+            report_ms = vehicle_ms if self.inline and vehicle_ms is not None else msg.time_boot_ms
+            if not self._report_due("bad_setpoint", report_ms):
+                return []
+            text = _SETPOINT_PROBLEMS.get(why, why)
+            return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA bad setpoint: {text}")]
+        newest_ms = self._newest_setpoint_ms
+        if (
+            newest_ms is not None
+            and newest_ms - _RESTART_BEHIND_MS <= setpoint.time_boot_ms < newest_ms
+        ):
+            self.count(
+                "setpoint_out_of_order",
+                f"{kind} at {setpoint.time_boot_ms / 1000:.3f} s ignored: "
+                f"one at {newest_ms / 1000:.3f} s came first",
+            )
+            return []
+        self._newest_setpoint_ms = setpoint.time_boot_ms
+        if self.inline:
+            if vehicle_ms is None:
+                return self.hold("no_state", "no autopilot telemetry yet")
+            setpoint = dataclasses.replace(setpoint, time_boot_ms=vehicle_ms)
+        return self.answer(setpoint)
 
     def _traffic(self, msg: mavlink2.MAVLink_message) -> None:
         if msg.get_srcSystem() != self.system_id:

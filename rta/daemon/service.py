@@ -22,10 +22,24 @@ them, so a stop by signal loses nothing and a killed daemon at most the last 0.5
 On stopping, the daemon logs its counters, with its answer time as gauges
 (``answer_us_median``, ``answer_us_p99``, ``answer_us_max``: from its poll seeing
 input to the command written, :mod:`rta.daemon.timing`).
+
+Inline mode (``upstream_url``): the daemon sits between an offboard controller and
+the autopilot, as a router that filters. Everything from the autopilot's link is
+also passed on to the controller unchanged (its telemetry, heartbeats, status), so
+the controller sees the vehicle as if it were connected to it. From the controller,
+SET_ATTITUDE_TARGET is filtered (:meth:`RTACore.handle_upstream`) and the command
+goes to the autopilot from the daemon's own ids; the other offboard setpoint and
+control messages (:data:`UNFILTERED_SETPOINTS`) are not passed on, since they would
+steer the aircraft around the filter: they are counted
+(``upstream_unfiltered_setpoint``), logged and reported to the controller in a
+STATUSTEXT at most every 2 s. Everything else (heartbeats, commands, parameters,
+missions) is passed on to the autopilot unchanged. The daemon's heartbeats and
+reports go to both links. Both links use the mission's signing key, if any.
 """
 
 import logging
 import math
+import select
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +53,7 @@ from rta.daemon.core import RTACore
 from rta.daemon.logs import InterventionLog
 from rta.daemon.timing import AnswerTimes
 
-__all__ = ["DaemonOptions", "RTADaemon"]
+__all__ = ["DaemonOptions", "RTADaemon", "UNFILTERED_SETPOINTS"]
 
 log = logging.getLogger("rta.daemon")
 
@@ -47,6 +61,19 @@ _HEARTBEAT_PERIOD_S = 1.0
 _ANNOUNCE_PERIOD_S = 0.1  # heartbeat period until the autopilot is first heard
 _POLL_S = 0.05
 _EXPIRE_PERIOD_S = 0.5
+_UNFILTERED_REPORT_PERIOD_S = 2.0
+#: What the daemon says that the controller also hears in inline mode.
+_TO_CONTROLLER = frozenset({"HEARTBEAT", "STATUSTEXT", "NAMED_VALUE_INT"})
+#: Offboard setpoint and control messages that inline mode does not pass on.
+UNFILTERED_SETPOINTS = frozenset(
+    {
+        "SET_POSITION_TARGET_LOCAL_NED",
+        "SET_POSITION_TARGET_GLOBAL_INT",
+        "SET_ACTUATOR_CONTROL_TARGET",
+        "MANUAL_CONTROL",
+        "RC_CHANNELS_OVERRIDE",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -60,12 +87,16 @@ class DaemonOptions:
     log_dir : Path or None
         Where the ``.tlog`` and the intervention log go; None: no file logs.
     signing_key : bytes or None
-        MAVLink 2 signing key.
+        MAVLink 2 signing key (both links).
+    upstream_url : str or None
+        Inline mode: the offboard controller's link; None: answer the autopilot's
+        ATTITUDE_TARGET.
     """
 
     autopilot_url: str
     log_dir: Path | None = None
     signing_key: bytes | None = None
+    upstream_url: str | None = None
 
 
 class RTADaemon:
@@ -82,7 +113,7 @@ class RTADaemon:
     def __init__(self, mission: Mission, options: DaemonOptions) -> None:
         self.mission = mission
         self.options = options
-        self.core = RTACore(mission)
+        self.core = RTACore(mission, inline=options.upstream_url is not None)
         ids = mission.mavlink
         self.link = MavEndpoint(
             options.autopilot_url,
@@ -90,6 +121,19 @@ class RTADaemon:
             ids.rta_component_id,
             signing_key=options.signing_key,
         )
+        self.upstream: MavEndpoint | None = None
+        if options.upstream_url is not None:
+            try:
+                self.upstream = MavEndpoint(
+                    options.upstream_url,
+                    ids.system_id,
+                    ids.rta_component_id,
+                    signing_key=options.signing_key,
+                )
+            except Exception:
+                self.link.close()
+                raise
+        self._last_unfiltered_report = -math.inf
         self._tlog: TlogWriter | None = None
         self._interventions: InterventionLog | None = None
         if options.log_dir is not None:
@@ -102,6 +146,8 @@ class RTADaemon:
                 self._interventions = InterventionLog(log_dir / f"interventions-{stamp}.jsonl")
             except OSError as exc:
                 self.link.close()
+                if self.upstream is not None:
+                    self.upstream.close()
                 raise ConfigError(
                     f"log directory {str(log_dir)!r}: cannot write the daemon's logs: "
                     f"{exc.strerror or exc}"
@@ -127,17 +173,35 @@ class RTADaemon:
             ids.system_id,
             ids.rta_component_id,
         )
+        if self.upstream is not None:
+            log.info("inline: filtering SET_ATTITUDE_TARGET from %s", self.options.upstream_url)
         try:
             while not self._stop:
                 self._periodic()
-                for msg in self.link.poll(_POLL_S):
-                    self._receive(msg)
+                if self.upstream is None:
+                    for msg in self.link.poll(_POLL_S):
+                        self._receive(msg)
+                else:
+                    self._poll_both(self.upstream)
         finally:
             self.close()
 
+    def _poll_both(self, upstream: MavEndpoint) -> None:
+        """Wait up to the poll period for either link, then read both."""
+        try:
+            select.select([self.link.fileno(), upstream.fileno()], [], [], _POLL_S)
+        except (OSError, ValueError):
+            time.sleep(_POLL_S)  # each endpoint's own poll counts the failure
+        for msg in self.link.poll(0.0):
+            self._receive(msg)
+        for msg in upstream.poll(0.0):
+            self._receive_upstream(msg, upstream)
+
     def close(self) -> None:
-        """Close the link and the logs."""
+        """Close the links and the logs."""
         self.link.close()
+        if self.upstream is not None:
+            self.upstream.close()
         if self._tlog is not None:
             self._tlog.close()
         if self._interventions is not None:
@@ -145,19 +209,45 @@ class RTADaemon:
         counters = self.core.summary()
         counters.update(self._answer_times.gauges())
         log.info("RTA daemon stopped: %s; link %s", counters, dict(self.link.counters))
+        if self.upstream is not None:
+            log.info("upstream link %s", dict(self.upstream.counters))
 
     def _receive(self, msg: mavlink2.MAVLink_message) -> None:
         self._record(msg)
+        if self.upstream is not None:
+            self.upstream.forward(msg)
         if (msg.get_srcSystem(), msg.get_srcComponent()) == (
             self.core.system_id,
             self.core.autopilot_component_id,
         ):
             self._last_autopilot_wall = time.monotonic()
-        replies = self.core.handle(msg)
+        self._reply(self.core.handle(msg), self.link.wait_ended_s)
+
+    def _receive_upstream(self, msg: mavlink2.MAVLink_message, upstream: MavEndpoint) -> None:
+        """One message from the offboard controller (inline mode)."""
+        self._record(msg)
+        kind = msg.get_type()
+        if kind == "SET_ATTITUDE_TARGET":
+            self._reply(self.core.handle_upstream(msg), upstream.wait_ended_s)
+        elif kind in UNFILTERED_SETPOINTS:
+            self.core.count(
+                "upstream_unfiltered_setpoint",
+                f"{kind} from the controller not passed on: only SET_ATTITUDE_TARGET is filtered",
+            )
+            now = time.monotonic()
+            if now - self._last_unfiltered_report >= _UNFILTERED_REPORT_PERIOD_S:
+                self._last_unfiltered_report = now
+                text = f"RTA refused {kind}"
+                self._send(self.core.status(mavlink2.MAV_SEVERITY_WARNING, text))
+        else:
+            self.link.forward(msg)
+
+    def _reply(self, replies: list[mavlink2.MAVLink_message], started_s: float) -> None:
+        """Send the core's replies; a command ends the answer time begun at ``started_s``."""
         answer = self.core.last_answer
         for i, reply in enumerate(replies):
             # the command comes first (RTACore.answer): its send ends the answer time
-            self._send(reply, answers=i == 0 and answer is not None)
+            self._send(reply, answer_started_s=started_s if i == 0 and answer is not None else None)
         if answer is not None and answer.result.intervened and self._interventions is not None:
             self._interventions.write(answer.setpoint.time_boot_ms, answer.result)
 
@@ -201,11 +291,17 @@ class RTADaemon:
                     n=expired,
                 )
 
-    def _send(self, msg: mavlink2.MAVLink_message, answers: bool = False) -> None:
-        """Send and log ``msg``; ``answers``: it is a setpoint's command, time the answer."""
+    def _send(self, msg: mavlink2.MAVLink_message, answer_started_s: float | None = None) -> None:
+        """Send and log ``msg``; ``answer_started_s``: it is a setpoint's command, time it.
+
+        Everything goes to the autopilot; in inline mode heartbeats and reports
+        (:data:`_TO_CONTROLLER`) go to the controller too.
+        """
         self.link.send(msg)
-        if answers:
-            self._answer_times.add(time.perf_counter() - self.link.wait_ended_s)
+        if answer_started_s is not None:
+            self._answer_times.add(time.perf_counter() - answer_started_s)
+        if self.upstream is not None and msg.get_type() in _TO_CONTROLLER:
+            self.upstream.send(msg)
         self._record(msg)
 
     def _record(self, msg: mavlink2.MAVLink_message) -> None:

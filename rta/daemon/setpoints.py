@@ -1,9 +1,11 @@
-"""Where the daemon's ``u_des`` comes from: one small interface, one implementation today.
+"""Where the daemon's ``u_des`` comes from: one small interface, two sources.
 
-Today the autopilot publishes its own nominal setpoint as ATTITUDE_TARGET and the
-daemon answers it (:class:`AutopilotSetpoints`). An inline mode (the daemon between
-an offboard controller and the autopilot, ``--upstream URL``) only needs another
-:class:`SetpointSource` that reads the controller's SET_ATTITUDE_TARGET.
+By default the autopilot publishes its own nominal setpoint as ATTITUDE_TARGET and
+the daemon answers it (:class:`AutopilotSetpoints`). In inline mode (the daemon
+between an offboard controller and the autopilot, ``rta daemon --upstream URL``)
+the controller's SET_ATTITUDE_TARGET is the setpoint (:class:`ControllerSetpoints`).
+Both messages carry the same fields with the same type-mask bits, so both are
+checked alike.
 """
 
 import math
@@ -16,7 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.thrust import ThrustMap
 
-__all__ = ["DesiredSetpoint", "SetpointSource", "AutopilotSetpoints"]
+__all__ = ["DesiredSetpoint", "SetpointSource", "AutopilotSetpoints", "ControllerSetpoints"]
 
 _RATES_AND_THRUST = (
     mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -32,7 +34,8 @@ class DesiredSetpoint:
     Attributes
     ----------
     time_boot_ms : int
-        Vehicle time of the setpoint; the answer echoes it.
+        Time of the setpoint on its sender's clock (the vehicle's for ATTITUDE_TARGET,
+        the controller's own for an inline SET_ATTITUDE_TARGET).
     u_des : numpy.ndarray, shape (3,)
         ``[A_T, P, Q]`` (m/s^2, rad/s, rad/s).
     yaw_rate_radps : float
@@ -84,8 +87,14 @@ class AutopilotSetpoints:
         return DesiredSetpoint(msg.time_boot_ms, u_des, float(msg.body_yaw_rate))
 
 
+class ControllerSetpoints(AutopilotSetpoints):
+    """``u_des`` from an offboard controller's SET_ATTITUDE_TARGET (inline mode)."""
+
+    message_type = "SET_ATTITUDE_TARGET"
+
+
 def _refusal(msg: mavlink2.MAVLink_message) -> str | None:
-    """Why an ATTITUDE_TARGET cannot be filtered, or None."""
+    """Why an ATTITUDE_TARGET or SET_ATTITUDE_TARGET cannot be filtered, or None."""
     if msg.type_mask & _RATES_AND_THRUST:
         return "setpoint_without_rates"
     values = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)

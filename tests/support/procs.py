@@ -273,10 +273,11 @@ class LoopbackPair:
         self.start_daemon(daemon_ready_s)
         self.start_autopilot()
 
-    def start_daemon(self, ready_s: float = 30.0) -> Proc:
-        """Start one more daemon (its own log file) and wait until its loop runs."""
+    def start_daemon(self, ready_s: float = 30.0, options: tuple[str, ...] = ()) -> Proc:
+        """Start one more daemon (its own log file, ``options`` added to its command line)
+        and wait until its loop runs."""
         n = len(self.daemons) + 1
-        argv = daemon_command(self.config, self.log_dir / f"daemon-{n}")
+        argv = [*daemon_command(self.config, self.log_dir / f"daemon-{n}"), *options]
         proc = Proc(f"rta daemon #{n}", argv, self.log_dir / f"daemon-{n}.log", self.cwd, self.env)
         self.daemons.append(proc)
         proc.wait_log(r"RTA daemon \(", ready_s)

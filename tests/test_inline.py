@@ -1,0 +1,181 @@
+"""Inline mode (``rta daemon --upstream URL``) with real processes on 127.0.0.1 UDP.
+
+The daemon sits between an offboard controller and the autopilot: it passes the
+autopilot's messages on to the controller unchanged, filters the controller's
+SET_ATTITUDE_TARGET into commands of its own for the autopilot, passes the
+controller's other messages on, and refuses the offboard setpoints it cannot filter.
+What is checked:
+
+- routing, on a scripted autopilot and a scripted controller: what each side gets,
+  from whom, stamped how; what is refused and counted;
+- a lockstep flight of the mock autopilot with a controller that flies the
+  autopilot's own nominal setpoints through the daemon: it avoids the intruder and
+  agrees with ``rta sim`` as the default mode does (``tests/test_loopback.py``).
+"""
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.mission import load_mission
+from rta.loopback import free_udp_port
+from rta.sim.closed_loop import simulate
+from tests.support.peers import ScriptedAutopilot, ScriptedController
+from tests.support.procs import LoopbackPair, check_setpoints, read_tlog, with_sim
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+START_S = 30.0
+
+pytestmark = pytest.mark.loopback
+
+
+def _sources(messages):
+    return {(m.get_srcSystem(), m.get_srcComponent()) for m in messages}
+
+
+def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
+    mission = with_sim(load_mission(CONFIGS / "uav-oncoming-25.yaml"), duration_s=10.0)
+    upstream_port = free_udp_port()
+    with LoopbackPair(mission, tmp_path) as pair:
+        autopilot = ScriptedAutopilot(pair.mission)
+        controller = ScriptedController(upstream_port)
+        try:
+            daemon = pair.start_daemon(options=("--upstream", f"udpin:127.0.0.1:{upstream_port}"))
+            end = time.monotonic() + START_S
+            while not controller.heard.of_type("ATTITUDE") and time.monotonic() < end:
+                controller.hello()  # the daemon's udpin learns the controller from it
+                autopilot.fly(0.1, between=lambda: controller.read(0.0))
+                assert daemon.alive, daemon.log_text()[-2000:]
+            assert controller.heard.of_type("ATTITUDE"), "no telemetry reached the controller"
+
+            def control() -> None:
+                controller.setpoint(rates=(0.05, 0.02, 0.0), thrust=0.5)
+                controller.setpoint(target=(2, 1))  # another vehicle's
+                controller.ep.send(
+                    controller.ep.mav.set_position_target_local_ned_encode(
+                        0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, 0xFF8, 0, 0, -500, *[0.0] * 8
+                    )
+                )
+                controller.ep.send(
+                    controller.ep.mav.command_long_encode(
+                        1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, *[0.0] * 6
+                    )
+                )
+                controller.read(0.002)
+
+            answers_before = len(autopilot.heard.of_type("SET_ATTITUDE_TARGET"))
+            autopilot.fly(1.0, between=control)
+            autopilot.read(0.2)
+            controller.read(0.2)
+        finally:
+            autopilot.close()
+            controller.close()
+        stats = pair.stop_daemon()
+
+    to_autopilot = autopilot.heard
+    commands = to_autopilot.of_type("SET_ATTITUDE_TARGET")
+    assert answers_before == 0, "no command before the controller sent a setpoint"
+    assert len(commands) >= 20, f"only {len(commands)} commands for 50 steps"
+    assert _sources(commands) == {(1, 191)}, "commands come from the daemon's own ids"
+    assert {m.time_boot_ms for m in commands} <= set(autopilot.sent_stamps), "vehicle time"
+    for m in commands:
+        assert (m.target_system, m.target_component, m.type_mask) == (1, 1, 128)
+        assert m.body_roll_rate == pytest.approx(0.05) and m.body_pitch_rate == pytest.approx(0.02)
+    assert not to_autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED"), "an unfiltered setpoint"
+    forwarded = [m for m in to_autopilot.of_type("COMMAND_LONG") if m.param1 == 148]
+    assert forwarded and _sources(forwarded) == {(1, 196)}, "passed on with the sender's ids"
+    assert (1, 196) in _sources(to_autopilot.of_type("HEARTBEAT"))
+
+    to_controller = controller.heard
+    for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD", "ATTITUDE_TARGET"):
+        assert _sources(to_controller.of_type(kind)) == {(1, 1)}, kind
+    assert (1, 191) in _sources(to_controller.of_type("HEARTBEAT"))
+    assert "RTA refused SET_POSITION_TARGET_LOCAL_NED" in to_controller.texts()
+    assert not to_controller.of_type("SET_ATTITUDE_TARGET"), "commands go to the autopilot only"
+    assert not to_controller.of_type("COMMAND_LONG"), "the daemon's origin requests too"
+
+    assert stats.core["upstream_unfiltered_setpoint"] >= 40
+    assert stats.core["upstream_wrong_target"] >= 40
+    assert stats.core["setpoints_answered"] == len(commands)
+    assert "inline: filtering SET_ATTITUDE_TARGET from udpin:127.0.0.1" in daemon.log_text()
+    assert "upstream link {" in daemon.log_text()
+
+
+class NominalController(threading.Thread):
+    """A controller that flies the autopilot's own nominal setpoint: each forwarded
+    ATTITUDE_TARGET from 1/1 is sent back as a SET_ATTITUDE_TARGET (on its own clock)."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(name="nominal-controller", daemon=True)
+        self.controller = ScriptedController(port)
+        self.sent = 0
+        self.heard_daemon = threading.Event()
+        self._done = threading.Event()
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            ep = self.controller.ep
+            hello_at = -1.0
+            while not self._done.is_set():
+                if not self.heard_daemon.is_set() and time.monotonic() - hello_at > 0.2:
+                    hello_at = time.monotonic()
+                    self.controller.hello()
+                for msg in ep.poll(0.01):
+                    source = (msg.get_srcSystem(), msg.get_srcComponent())
+                    if msg.get_type() == "HEARTBEAT" and source == (1, 191):
+                        self.heard_daemon.set()
+                    if msg.get_type() == "ATTITUDE_TARGET" and source == (1, 1):
+                        ep.send(
+                            ep.mav.set_attitude_target_encode(
+                                self.controller.now_ms(), 1, 1, msg.type_mask, msg.q,
+                                msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate,
+                                msg.thrust,
+                            )
+                        )  # fmt: skip
+                        self.sent += 1
+        except BaseException as exc:  # reported by stop()
+            self.error = exc
+
+    def stop(self) -> None:
+        self._done.set()
+        self.join(timeout=5.0)
+        self.controller.close()
+        assert not self.is_alive(), "the controller thread did not stop"
+        if self.error is not None:
+            raise AssertionError("the controller thread failed") from self.error
+
+
+def test_a_lockstep_flight_through_an_inline_daemon_avoids_the_intruder_as_rta_sim_does(tmp_path):
+    path = CONFIGS / "seed-oncoming-170.yaml"
+    mission = load_mission(path).with_filter("c3bf")
+    upstream_port = free_udp_port()
+    controller = NominalController(upstream_port)
+    with LoopbackPair(mission, tmp_path, lockstep=True) as pair:
+        controller.start()
+        try:
+            pair.start_daemon(options=("--upstream", f"udpin:127.0.0.1:{upstream_port}"))
+            assert controller.heard_daemon.wait(START_S), "the daemon never answered the controller"
+            pair.start_autopilot()
+            result = pair.wait_flight(120.0)
+        finally:
+            controller.stop()
+        stats = pair.stop_daemon()
+        problems = check_setpoints(read_tlog(pair.tlog(), {"SET_ATTITUDE_TARGET"}), pair.mission)
+
+    assert not problems, problems[:5]
+    assert result["collision"] is False
+    assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
+    assert result["setpoints_accepted"] >= result["setpoints"]
+    assert controller.sent >= result["setpoints"]
+    assert stats.core["setpoints_answered"] >= result["setpoints"]
+    assert stats.core.get("setpoint_out_of_order", 0) == 0
+    expected = simulate(mission).result
+    assert expected["intervention_s"] > 1.0, "the filter has work to do in this encounter"
+    assert result["min_separation_m"] == pytest.approx(expected["min_separation_m"], abs=1.0)
+    for key in ("max_path_deviation_m", "rms_path_deviation_m"):
+        assert result[key] == pytest.approx(expected[key], rel=0.05, abs=0.5)
+    assert result["infeasible_steps"] == expected["infeasible_steps"]
