@@ -13,11 +13,13 @@ What is checked:
   agrees with ``rta sim`` as the default mode does (``tests/test_loopback.py``).
 """
 
+import os
 import threading
 import time
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import load_mission
@@ -105,12 +107,19 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
 
 
 class NominalController(threading.Thread):
-    """A controller that flies the autopilot's own nominal setpoint: each forwarded
-    ATTITUDE_TARGET from 1/1 is sent back as a SET_ATTITUDE_TARGET (on its own clock)."""
+    """A controller that flies the autopilot's own nominal setpoint, written with stock
+    pymavlink (``mavutil``) rather than this project's endpoint: each ATTITUDE_TARGET
+    from 1/1 it sees through the daemon is sent back as a SET_ATTITUDE_TARGET stamped
+    on its own clock. It starts in MAVLink 1, as mavutil does without ``MAVLINK20`` in
+    the environment, and switches itself to MAVLink 2 when it hears the daemon (which
+    sets ``MAVLINK20`` process-wide: :meth:`stop` puts the environment back)."""
 
     def __init__(self, port: int) -> None:
         super().__init__(name="nominal-controller", daemon=True)
-        self.controller = ScriptedController(port)
+        self._mavlink20 = os.environ.pop("MAVLINK20", None)
+        self.conn = mavutil.mavlink_connection(
+            f"udpout:127.0.0.1:{port}", source_system=1, source_component=196
+        )
         self.sent = 0
         self.heard_daemon = threading.Event()
         self._done = threading.Event()
@@ -118,32 +127,40 @@ class NominalController(threading.Thread):
 
     def run(self) -> None:
         try:
-            ep = self.controller.ep
+            mav = self.conn.mav
             hello_at = -1.0
             while not self._done.is_set():
                 if not self.heard_daemon.is_set() and time.monotonic() - hello_at > 0.2:
                     hello_at = time.monotonic()
-                    self.controller.hello()
-                for msg in ep.poll(0.01):
-                    source = (msg.get_srcSystem(), msg.get_srcComponent())
-                    if msg.get_type() == "HEARTBEAT" and source == (1, 191):
-                        self.heard_daemon.set()
-                    if msg.get_type() == "ATTITUDE_TARGET" and source == (1, 1):
-                        ep.send(
-                            ep.mav.set_attitude_target_encode(
-                                self.controller.now_ms(), 1, 1, msg.type_mask, msg.q,
-                                msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate,
-                                msg.thrust,
-                            )
-                        )  # fmt: skip
-                        self.sent += 1
+                    mav.heartbeat_send(
+                        mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                        mavlink2.MAV_AUTOPILOT_INVALID,
+                        0,
+                        0,
+                        4,
+                    )
+                msg = self.conn.recv_match(blocking=True, timeout=0.01)
+                if msg is None:
+                    continue
+                source = (msg.get_srcSystem(), msg.get_srcComponent())
+                if msg.get_type() == "HEARTBEAT" and source == (1, 191):
+                    self.heard_daemon.set()
+                if msg.get_type() == "ATTITUDE_TARGET" and source == (1, 1):
+                    mav.set_attitude_target_send(
+                        round(time.monotonic() * 1000) % 2**32, 1, 1, msg.type_mask, msg.q,
+                        msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust,
+                    )  # fmt: skip
+                    self.sent += 1
         except BaseException as exc:  # reported by stop()
             self.error = exc
 
     def stop(self) -> None:
         self._done.set()
         self.join(timeout=5.0)
-        self.controller.close()
+        self.conn.close()
+        os.environ.pop("MAVLINK20", None)
+        if self._mavlink20 is not None:
+            os.environ["MAVLINK20"] = self._mavlink20
         assert not self.is_alive(), "the controller thread did not stop"
         if self.error is not None:
             raise AssertionError("the controller thread failed") from self.error
@@ -171,6 +188,7 @@ def test_a_lockstep_flight_through_an_inline_daemon_avoids_the_intruder_as_rta_s
     assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
     assert result["setpoints_accepted"] >= result["setpoints"]
     assert controller.sent >= result["setpoints"]
+    assert controller.conn.WIRE_PROTOCOL_VERSION == "2.0", "mavutil switched to MAVLink 2"
     assert stats.core["setpoints_answered"] >= result["setpoints"]
     assert stats.core.get("setpoint_out_of_order", 0) == 0
     expected = simulate(mission).result
