@@ -14,6 +14,8 @@ What is checked:
 """
 
 import os
+import random
+import socket
 import threading
 import time
 from pathlib import Path
@@ -25,6 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.mission import load_mission
 from rta.loopback import free_udp_port
 from rta.sim.closed_loop import simulate
+from tests.support.inject import flip_bytes, packer, truncate
 from tests.support.peers import ScriptedAutopilot, ScriptedController
 from tests.support.procs import LoopbackPair, check_setpoints, read_tlog, with_sim
 
@@ -104,6 +107,65 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
     assert stats.core["setpoints_answered"] == len(commands)
     assert "inline: filtering SET_ATTITUDE_TARGET from udpin:127.0.0.1" in daemon.log_text()
     assert "upstream link {" in daemon.log_text()
+
+
+def _hostile_frames(rng: random.Random, now_ms: int) -> list[bytes]:
+    """One round of a hostile controller: setpoints to refuse or to bound, garbage."""
+    mav = packer(1, 196)
+    q = [1.0, 0.0, 0.0, 0.0]
+    nan, inf = float("nan"), float("inf")
+    setpoints = [
+        (128, nan, 0.0, 0.0, 0.5),
+        (128, 0.0, inf, 0.0, 0.5),
+        (128, 0.0, 0.0, nan, 0.5),
+        (128, 0.0, 0.0, 0.0, nan),
+        (128, 0.0, 0.0, 0.0, 1.5),
+        (7, 0.0, 0.0, 0.0, 0.5),  # attitude only: not a rate setpoint
+        (128, 1e30, -1e30, 3e38, 1.0),  # finite but absurd: bounded by the filter
+    ]
+    frames = [
+        mav.encode_frame(mav.set_attitude_target_encode(now_ms, 1, 1, mask, q, p, r, y, t))
+        for mask, p, r, y, t in setpoints
+    ]
+    frames.append(mav.encode_frame(mav.manual_control_encode(1, 1000, 1000, 1000, 1000, 0)))
+    good = mav.encode_frame(mav.set_attitude_target_encode(now_ms, 1, 1, 128, q, 0, 0, 0, 0.5))
+    frames += [truncate(good, rng), flip_bytes(good, rng, 2), rng.randbytes(rng.randrange(1, 300))]
+    return frames
+
+
+def test_a_hostile_controller_gets_only_bounded_commands_through(tmp_path):
+    """Non-finite, out-of-range, attitude-only and absurd setpoints, manual control and
+    garbage on the upstream link: the daemon stays up, refuses and counts what it
+    cannot use, and every command the autopilot gets is finite and inside the limits."""
+    mission = with_sim(load_mission(CONFIGS / "uav-oncoming-25.yaml"), duration_s=10.0)
+    upstream_port = free_udp_port()
+    rng = random.Random(7)
+    with LoopbackPair(mission, tmp_path) as pair:
+        autopilot = ScriptedAutopilot(pair.mission)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            daemon = pair.start_daemon(options=("--upstream", f"udpin:127.0.0.1:{upstream_port}"))
+
+            def attack() -> None:
+                for frame in _hostile_frames(rng, round(time.monotonic() * 1000)):
+                    sock.sendto(frame, ("127.0.0.1", upstream_port))
+
+            autopilot.fly(2.0, between=attack)
+            autopilot.read(0.2)
+            assert daemon.alive, daemon.log_text()[-2000:]
+        finally:
+            autopilot.close()
+            sock.close()
+        stats = pair.stop_daemon()
+
+    commands = autopilot.heard.of_type("SET_ATTITUDE_TARGET")
+    assert len(commands) >= 40, "the absurd but finite setpoint is answered, within limits"
+    assert not check_setpoints(commands, pair.mission)
+    assert not autopilot.heard.of_type("MANUAL_CONTROL")
+    core = stats.core
+    assert core["setpoint_non_finite"] >= 4 * 40 and core["setpoint_thrust_out_of_range"] >= 40
+    assert core["setpoint_without_rates"] >= 40 and core["upstream_unfiltered_setpoint"] >= 40
+    assert "Traceback" not in daemon.log_text()
 
 
 class NominalController(threading.Thread):
