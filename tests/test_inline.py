@@ -8,9 +8,10 @@ What is checked:
 
 - routing, on a scripted autopilot and a scripted controller: what each side gets,
   from whom, stamped how; what is refused and counted;
-- a lockstep flight of the mock autopilot with a controller that flies the
-  autopilot's own nominal setpoints through the daemon: it avoids the intruder and
-  agrees with ``rta sim`` as the default mode does (``tests/test_loopback.py``).
+- a lockstep flight of the mock autopilot with a controller (stock pymavlink) that
+  flies the autopilot's own nominal setpoints through the daemon: it avoids the
+  intruder and is the flight ``rta sim`` flies, to 1e-9;
+- a hostile controller: only finite commands inside the limits reach the autopilot.
 """
 
 import os
@@ -255,7 +256,11 @@ def test_a_lockstep_flight_through_an_inline_daemon_avoids_the_intruder_as_rta_s
     assert stats.core.get("setpoint_out_of_order", 0) == 0
     expected = simulate(mission).result
     assert expected["intervention_s"] > 1.0, "the filter has work to do in this encounter"
-    assert result["min_separation_m"] == pytest.approx(expected["min_separation_m"], abs=1.0)
-    for key in ("max_path_deviation_m", "rms_path_deviation_m"):
-        assert result[key] == pytest.approx(expected[key], rel=0.05, abs=0.5)
+    # lockstep is deterministic and the filter sees the same wire-rounded inputs as in
+    # rta sim (the controller copies the autopilot's float32 fields): the same flight
+    for key in (
+        "min_separation_m", "max_path_deviation_m", "rms_path_deviation_m", "control_effort",
+        "intervention_s",
+    ):  # fmt: skip
+        assert result[key] == pytest.approx(expected[key], rel=1e-9), key
     assert result["infeasible_steps"] == expected["infeasible_steps"]
