@@ -386,6 +386,14 @@ def vfr_hud(airspeed=25.0):
         (position(1000, x=math.nan), "position_non_finite"),
         (position(1000, z=-math.inf), "position_non_finite"),
         (position(1000, y=2.0e7), "position_out_of_range"),
+        (
+            over_the_wire(ENCODER.local_position_ned_encode(1000, 0, 0, -150, math.nan, 0, 0)),
+            "velocity_non_finite",
+        ),
+        (
+            over_the_wire(ENCODER.local_position_ned_encode(1000, 0, 0, -150, 0, 0, 1500.0)),
+            "velocity_out_of_range",
+        ),
         (vfr_hud(math.nan), "airspeed_non_finite"),
         (vfr_hud(math.inf), "airspeed_non_finite"),
         (vfr_hud(-1.0), "airspeed_out_of_range"),
@@ -416,11 +424,32 @@ def test_the_sample_is_as_old_as_its_oldest_part():
     own.check_time(1300)
     assert own.offer(vfr_hud(24.0))  # VFR_HUD has no time: the latest vehicle time seen
     sample = own.sample(1.5)
-    np.testing.assert_allclose(sample.x, [10.0, 0.0, -150.0, 0.1, 0.0, 1.57, 24.0], atol=1e-6)
+    # the position (at 1.0 s, moving east at 25 m/s) is carried to 1.5 s
+    np.testing.assert_allclose(sample.x, [10.0, 12.5, -150.0, 0.1, 0.0, 1.57, 24.0], atol=1e-6)
     assert sample.age_s == pytest.approx(0.5)
     own.check_time(1500)
     assert own.offer(position(1500, x=20.0))
     assert own.sample(1.5).age_s == pytest.approx(0.3)  # now the attitude is the oldest
+
+
+def test_the_position_is_carried_to_the_setpoints_time_along_its_velocity():
+    """Position at 2 Hz, attitude and setpoints at 50 Hz (ArduPilot's default stream
+    rates are of that kind): the aircraft is where its velocity has taken it."""
+    own = OwnState()
+    own.check_time(2000)
+    velocity = (3.0, 24.0, -1.5)  # NED, climbing
+    msg = ENCODER.local_position_ned_encode(2000, 100.0, 200.0, -150.0, *velocity)
+    assert own.offer(over_the_wire(msg))
+    for t_ms in range(2000, 2500, 20):
+        own.check_time(t_ms)
+        assert own.offer(attitude(t_ms))
+        assert own.offer(vfr_hud(24.2))
+        sample = own.sample(t_ms / 1000.0)
+        dt = (t_ms - 2000) / 1000.0
+        expected = [100.0 + 3.0 * dt, 200.0 + 24.0 * dt, -150.0 - 1.5 * dt]
+        np.testing.assert_allclose(sample.x[:3], expected, atol=1e-4)
+        assert sample.age_s == pytest.approx(dt)
+    np.testing.assert_allclose(own.position_ned_m, [100.0, 200.0, -150.0], atol=1e-4)
 
 
 def test_an_autopilot_reboot_resets_the_clock_and_drops_the_state():

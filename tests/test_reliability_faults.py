@@ -208,6 +208,25 @@ def test_reordered_datagrams_change_nothing_that_matters(tmp_path):
     assert flown.relay[TO_DAEMON]["held_back"] > 500
 
 
+def test_a_position_streamed_at_2_hz_is_carried_to_each_setpoints_time(tmp_path):
+    """Lockstep, seed crossing at 170 m/s; only one LOCAL_POSITION_NED in 24 reaches the
+    daemon (about 2 Hz against 50 Hz setpoints, as from an autopilot streaming its
+    position at a low rate). The position is then up to 0.46 s (78 m) old at a setpoint,
+    still inside ``rta.stale_after_s``. Carried along its velocity, it keeps the aircraft
+    on its 100 m barrier (without that: 96.0 m on this flight; with every position:
+    100.0 m)."""
+    mission = with_sim(load_mission(CROSSING), duration_s=SHORT_S)
+    position = mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    faults = {TO_DAEMON: {"keep_one_in": {position: 24}}}
+    flown = fly(tmp_path, mission, lockstep=True, faults=faults)
+    flown.report("position_2hz_seed-crossing")
+    assert flown.relay[TO_DAEMON]["dropped_decimated"] >= 0.9 * flown.result["setpoints"]
+    assert flown.result["collision"] is False
+    assert flown.result["failsafe_events"] == 0 and flown.result["rta_missed_steps"] == 0
+    assert flown.daemon.get("held_stale_state", 0) == 0
+    assert flown.result["min_separation_m"] == pytest.approx(100.0, abs=0.1)
+
+
 # --------------------------------------------------------------------------------------
 # ADS-B drop-outs
 

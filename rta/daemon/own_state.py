@@ -6,8 +6,16 @@ time (``time_boot_ms``; VFR_HUD has none and takes the latest vehicle time seen)
 is kept, so the age of every part can be judged against the setpoint it is used
 for, on the autopilot's clock: in lockstep or faster-than-real-time runs the wall
 clock says nothing about how old a sample is. Values that no aircraft can have
-(NaN, infinite, pitch beyond 90 deg, negative airspeed) are rejected and counted,
-and so is a sample older than the one already held (a reordered datagram).
+(NaN, infinite, pitch beyond 90 deg, negative airspeed, speeds beyond 1000 m/s)
+are rejected and counted, and so is a sample older than the one already held (a
+reordered datagram).
+
+The position is carried to the setpoint's time along LOCAL_POSITION_NED's own
+velocity (the estimator's, over the ground), so that the own aircraft and the
+traffic, which is predicted to the same time, are compared at one instant: an
+autopilot that sends its position less often than its setpoints (ArduPilot's
+default stream rates) would otherwise put the aircraft up to ``V * rta.stale_after_s``
+behind where it is. The angles and the airspeed are used as they came.
 
 The vehicle clock believes a jump of more than 2 s, back (the autopilot rebooted)
 or ahead (telemetry coming back after a gap), only when
@@ -76,8 +84,10 @@ class OwnState:
 
     def _reset(self) -> None:
         self.latest_vehicle_time_s = -math.inf
-        # (vehicle time in s, values): NED position (m), Euler angles (rad)
-        self._position: tuple[float, tuple[float, float, float]] | None = None
+        # (vehicle time in s, values): NED position (m) and velocity (m/s), Euler angles (rad)
+        self._position: (
+            tuple[float, tuple[float, float, float], tuple[float, float, float]] | None
+        ) = None
         self._attitude: tuple[float, tuple[float, float, float]] | None = None
         self._airspeed: tuple[float, float] | None = None
         self._jump: tuple[float, int] | None = None
@@ -153,14 +163,19 @@ class OwnState:
             return True
         if kind == "LOCAL_POSITION_NED":
             position = (float(msg.x), float(msg.y), float(msg.z))
+            velocity = (float(msg.vx), float(msg.vy), float(msg.vz))
             if not all(math.isfinite(v) for v in position):
                 return self._reject("position_non_finite")
             if max(abs(v) for v in position) > _MAX_POSITION_M:
                 return self._reject("position_out_of_range")
+            if not all(math.isfinite(v) for v in velocity):
+                return self._reject("velocity_non_finite")
+            if math.hypot(*velocity) > _MAX_AIRSPEED_MPS:
+                return self._reject("velocity_out_of_range")
             t = msg.time_boot_ms / 1000.0
             if self._position is not None and t < self._position[0]:
                 return self._reject("out_of_order")
-            self._position = (t, position)
+            self._position = (t, position, velocity)
             return True
         if kind == "VFR_HUD":
             airspeed = float(msg.airspeed)
@@ -184,13 +199,18 @@ class OwnState:
         return np.array(self._position[1])
 
     def sample(self, t_s: float) -> StateSample | None:
-        """The state for a setpoint at vehicle time ``t_s``, or None if a part is missing."""
+        """The state for a setpoint at vehicle time ``t_s``, or None if a part is missing.
+
+        The position is carried from its own time to ``t_s`` along its velocity; the
+        age is that of the oldest part, as received.
+        """
         if self._position is None or self._attitude is None or self._airspeed is None:
             return None
-        (tp, position), (ta, angles), (tv, airspeed) = (
+        (tp, (n, e, d), (vn, ve, vd)), (ta, angles), (tv, airspeed) = (
             self._position,
             self._attitude,
             self._airspeed,
         )
-        x = np.array((*position, *angles, airspeed))
+        dt = t_s - tp
+        x = np.array((n + vn * dt, e + ve * dt, d + vd * dt, *angles, airspeed))
         return StateSample(x=x, age_s=t_s - min(tp, ta, tv))

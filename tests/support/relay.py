@@ -11,7 +11,9 @@ flight goes on:
 - ``delay_s``: deliver this much later (constant, so order is kept);
 - ``reorder`` and ``reorder_hold_s``: hold a datagram back by an extra time with this
   probability, so datagrams sent after it overtake it;
-- ``cut``: drop everything; ``drop_msgids``: drop only these message ids.
+- ``cut``: drop everything; ``drop_msgids``: drop only these message ids;
+- ``keep_one_in``: ``{msgid: n}``, pass on only every ``n``-th datagram of that id
+  (a message the sender streams at a lower rate than the rest).
 
 :meth:`UdpRelay.schedule` changes faults at a vehicle time: the relay thread applies
 the change before it forwards the first datagram that shows that time, so a window
@@ -62,6 +64,7 @@ class Faults:
     reorder_hold_s: float = 0.005
     cut: bool = False
     drop_msgids: frozenset[int] = field(default_factory=frozenset)
+    keep_one_in: dict[int, int] = field(default_factory=dict)
 
 
 def _msgid(data: bytes) -> int | None:
@@ -206,6 +209,11 @@ class UdpRelay:
         if faults.cut or (msgid is not None and msgid in faults.drop_msgids):
             counters["dropped_cut"] += 1
             return
+        if msgid in faults.keep_one_in:
+            counters[f"seen_{msgid}"] += 1
+            if (counters[f"seen_{msgid}"] - 1) % faults.keep_one_in[msgid]:
+                counters["dropped_decimated"] += 1
+                return
         if faults.loss > 0.0 and self._rng.random() < faults.loss:
             counters["dropped_loss"] += 1
             return
