@@ -11,11 +11,14 @@ What is checked:
 - a lockstep flight of the mock autopilot with a controller (stock pymavlink) that
   flies the autopilot's own nominal setpoints through the daemon: it avoids the
   intruder and is the flight ``rta sim`` flies, to 1e-9;
+- with signing: only the keyed controller steers, or hears anything;
 - a hostile controller: only finite commands inside the limits reach the autopilot.
 """
 
+import ast
 import os
 import random
+import re
 import socket
 import threading
 import time
@@ -108,6 +111,49 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
     assert stats.core["setpoints_answered"] == len(commands)
     assert "inline: filtering SET_ATTITUDE_TARGET from udpin:127.0.0.1" in daemon.log_text()
     assert "upstream link {" in daemon.log_text()
+
+
+def test_with_signing_only_the_keyed_controller_steers_and_hears_the_vehicle(tmp_path):
+    """Both links take the mission's key: a controller without it is neither obeyed nor
+    told anything, and the autopilot's frames passed on verify at the keyed controller."""
+    key = bytes(range(100, 132))
+    (tmp_path / "rta.key").write_bytes(key)
+    (tmp_path / "rta.key").chmod(0o600)
+    mission = with_sim(load_mission(CONFIGS / "uav-oncoming-25.yaml"), duration_s=10.0)
+    upstream_port = free_udp_port()
+    with LoopbackPair(mission, tmp_path, signing_key_file="rta.key") as pair:
+        autopilot = ScriptedAutopilot(pair.mission, signing_key=key)
+        keyed = ScriptedController(upstream_port, signing_key=key)
+        stranger = ScriptedController(upstream_port)
+        try:
+            daemon = pair.start_daemon(options=("--upstream", f"udpin:127.0.0.1:{upstream_port}"))
+
+            def control() -> None:
+                for controller in (keyed, stranger):
+                    controller.hello()
+                keyed.setpoint(rates=(0.05, 0.02, 0.0), thrust=0.5)
+                stranger.setpoint(rates=(0.8, 0.3, 0.0), thrust=1.0)  # hard over
+                keyed.read(0.0)
+                stranger.read(0.0)
+
+            autopilot.fly(2.0, between=control)
+            autopilot.read(0.2)
+            keyed.read(0.2)
+            stranger.read(0.2)
+            assert daemon.alive, daemon.log_text()[-2000:]
+        finally:
+            for peer in (autopilot, keyed, stranger):
+                peer.close()
+        pair.stop_daemon()
+
+    commands = autopilot.heard.of_type("SET_ATTITUDE_TARGET")
+    assert len(commands) >= 40
+    assert all(m.body_roll_rate == pytest.approx(0.05) for m in commands), "only the keyed one"
+    assert _sources(keyed.heard.of_type("ATTITUDE")) == {(1, 1)}, "forwarded frames verify"
+    assert keyed.ep.counters["rx_bad_signature"] == 0 and keyed.ep.counters["rx_unsigned"] == 0
+    assert not stranger.heard.messages, "an unauthenticated peer is told nothing"
+    upstream = ast.literal_eval(re.search(r"upstream link (\{.*\})", daemon.log_text())[1])
+    assert upstream["rx_unsigned"] >= 2 * 50, "its heartbeats and setpoints, refused"
 
 
 def _hostile_frames(rng: random.Random, now_ms: int) -> list[bytes]:

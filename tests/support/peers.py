@@ -39,14 +39,16 @@ class ScriptedAutopilot:
     """The autopilot's side of the daemon's link: origin, state and ATTITUDE_TARGET.
 
     Listens (``udpin``) on the mission's autopilot port, as sysid 1 / compid 1, and
-    holds the mission's initial state. :meth:`send_step` sends one control step
-    stamped ``t_ms``; the clock advances by the period before each step while
-    :attr:`clock_moves` is set, so a test can stop it.
+    holds the mission's initial state; with ``signing_key`` it signs and verifies.
+    :meth:`send_step` sends one control step stamped ``t_ms``; the clock advances by
+    the period before each step while :attr:`clock_moves` is set, so a test can stop it.
     """
 
-    def __init__(self, mission: Mission, period_s: float = 0.02) -> None:
+    def __init__(
+        self, mission: Mission, period_s: float = 0.02, signing_key: bytes | None = None
+    ) -> None:
         port = int(mission.mavlink.autopilot_url.rsplit(":", 1)[1])
-        self.ep = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
+        self.ep = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1, signing_key=signing_key)
         self.period_s = period_s
         self.origin = mission.origin.geodetic()
         self.thrust_map = mission.vehicle.thrust.thrust_map()
@@ -96,13 +98,14 @@ class ScriptedController:
     """An offboard controller on the daemon's upstream link (``udpout`` to ``port``).
 
     System 1, component 196 (ONBOARD_COMPUTER2); its clock for ``time_boot_ms`` is
-    its own (here the monotonic clock plus an offset, far from the vehicle's).
+    its own (here the monotonic clock plus an offset, far from the vehicle's). With
+    ``signing_key`` it signs what it sends and accepts only validly signed frames.
     """
 
     CLOCK_OFFSET_MS = 5_000_000
 
-    def __init__(self, port: int) -> None:
-        self.ep = MavEndpoint(f"udpout:127.0.0.1:{port}", 1, 196)
+    def __init__(self, port: int, signing_key: bytes | None = None) -> None:
+        self.ep = MavEndpoint(f"udpout:127.0.0.1:{port}", 1, 196, signing_key=signing_key)
         self.heard = Heard()
 
     def now_ms(self) -> int:
