@@ -137,7 +137,11 @@ def _parser() -> argparse.ArgumentParser:
     daemon = commands.add_parser("daemon", help="the RTA service on a MAVLink link")
     daemon.add_argument("--config", required=True, help="mission YAML file")
     daemon.add_argument("--autopilot", help="link to the autopilot (default: mavlink.rta_url)")
-    daemon.add_argument("--upstream", help="inline mode: the offboard controller's link")
+    daemon.add_argument(
+        "--upstream",
+        help="inline mode: filter the SET_ATTITUDE_TARGET of an offboard controller on this "
+        "link instead of the autopilot's ATTITUDE_TARGET",
+    )
     daemon.add_argument(
         "--log-dir", default="rta-logs", help="telemetry and intervention logs (default rta-logs)"
     )
