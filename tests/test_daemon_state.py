@@ -433,8 +433,8 @@ def test_the_sample_is_as_old_as_its_oldest_part():
 
 
 def test_the_position_is_carried_to_the_setpoints_time_along_its_velocity():
-    """Position at 2 Hz, attitude and setpoints at 50 Hz (ArduPilot's default stream
-    rates are of that kind): the aircraft is where its velocity has taken it."""
+    """Position at 2 Hz, attitude and setpoints at 50 Hz (an autopilot whose position
+    stream is set to a low rate): the aircraft is where its velocity has taken it."""
     own = OwnState()
     own.check_time(2000)
     velocity = (3.0, 24.0, -1.5)  # NED, climbing

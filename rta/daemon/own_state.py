@@ -13,8 +13,8 @@ reordered datagram).
 The position is carried to the setpoint's time along LOCAL_POSITION_NED's own
 velocity (the estimator's, over the ground), so that the own aircraft and the
 traffic, which is predicted to the same time, are compared at one instant: an
-autopilot that sends its position less often than its setpoints (ArduPilot's
-default stream rates) would otherwise put the aircraft up to ``V * rta.stale_after_s``
+autopilot that sends its position less often than its setpoints (a low stream rate
+for the position) would otherwise put the aircraft up to ``V * rta.stale_after_s``
 behind where it is. The angles and the airspeed are used as they came.
 
 The vehicle clock believes a jump of more than 2 s, back (the autopilot rebooted)
