@@ -46,6 +46,8 @@ def _sources(messages):
 
 
 def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
+    """A scripted autopilot and a scripted controller on either side of a real daemon:
+    what each side receives, from whom and stamped how, and what the daemon counts."""
     mission = with_sim(load_mission(CONFIGS / "uav-oncoming-25.yaml"), duration_s=10.0)
     upstream_port = free_udp_port()
     with LoopbackPair(mission, tmp_path) as pair:
