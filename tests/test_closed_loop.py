@@ -11,25 +11,20 @@
 """
 
 import math
-from functools import cache
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fixedwing.mission import Mission, load_mission
-from rta.sim.closed_loop import SimulationRun, simulate
+from rta.sim.closed_loop import simulate
+from tests.support.flights import simulated
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
 SINGLE_OBJECT = [p for p in CONFIGS if "tower" not in p.stem and "multi" not in p.stem]
 AVOIDING_FILTERS = ["c3bf", "c3bf-backstep", "molnar"]
 
 pytestmark = pytest.mark.slow
-
-
-@cache
-def run(path: Path, filter_name: str) -> SimulationRun:
-    return simulate(load_mission(path).with_filter(filter_name), keep_steps=True)
 
 
 def barrier_radius_m(mission: Mission, object_name: str) -> float:
@@ -51,7 +46,7 @@ def test_there_are_scenarios_of_every_kind():
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_every_scenario_collides_without_a_filter(path):
-    result = run(path, "none").result
+    result = simulated(path, "none").result
     assert result["collision"] is True
     # the unfiltered command only carries the wire's float32 rounding
     assert result["control_effort"] < 1e-12 and result["intervention_s"] == 0.0
@@ -60,7 +55,7 @@ def test_every_scenario_collides_without_a_filter(path):
 @pytest.mark.parametrize("filter_name", AVOIDING_FILTERS)
 @pytest.mark.parametrize("path", SINGLE_OBJECT, ids=lambda p: p.stem)
 def test_single_objects_are_avoided_with_the_barrier_radius(path, filter_name):
-    outcome = run(path, filter_name)
+    outcome = simulated(path, filter_name)
     result = outcome.result
     assert result["collision"] is False
     mission = outcome.flight.mission
@@ -72,7 +67,7 @@ def test_single_objects_are_avoided_with_the_barrier_radius(path, filter_name):
 
 @pytest.mark.parametrize("filter_name", ["c3bf-backstep", "molnar"])
 def test_the_tower_is_passed_sideways_by_the_backstepped_filters(filter_name):
-    outcome = run(CONFIGS[[p.stem for p in CONFIGS].index("uav-tower-25")], filter_name)
+    outcome = simulated(CONFIGS[[p.stem for p in CONFIGS].index("uav-tower-25")], filter_name)
     assert outcome.result["collision"] is False
     assert outcome.result["per_object"]["obstacle-0"]["min_separation_m"] >= 0.97 * 25.0
     trace = outcome.flight.trace()
@@ -86,7 +81,7 @@ def test_the_tower_is_passed_sideways_by_the_backstepped_filters(filter_name):
 def test_the_tower_defeats_filters_that_cannot_turn(filter_name):
     """What the naive C3BF does instead: it keeps the wings level, slows to the stall
     limit and climbs as far as the envelope allows, flags the rows infeasible, and hits."""
-    outcome = run(CONFIGS[[p.stem for p in CONFIGS].index("uav-tower-25")], filter_name)
+    outcome = simulated(CONFIGS[[p.stem for p in CONFIGS].index("uav-tower-25")], filter_name)
     result = outcome.result
     assert result["collision"] is True
     assert result["infeasible_steps"] > 100
@@ -101,7 +96,7 @@ def test_the_tower_defeats_filters_that_cannot_turn(filter_name):
 
 @pytest.mark.parametrize("filter_name", ["c3bf-backstep", "molnar"])
 def test_several_intruders_at_once(filter_name):
-    outcome = run(CONFIGS[[p.stem for p in CONFIGS].index("uav-multi-25")], filter_name)
+    outcome = simulated(CONFIGS[[p.stem for p in CONFIGS].index("uav-multi-25")], filter_name)
     result = outcome.result
     assert result["collision"] is False
     assert len(result["per_object"]) == 4
@@ -115,7 +110,7 @@ def test_several_intruders_at_once(filter_name):
 @pytest.mark.parametrize("filter_name", AVOIDING_FILTERS)
 def test_commands_stay_finite_and_inside_the_actuator_box(path, filter_name):
     """The filter's own output, before the autopilot clips anything."""
-    outcome = run(path, filter_name)
+    outcome = simulated(path, filter_name)
     u = np.array([step.u for step in outcome.steps])
     assert len(u) == outcome.result["setpoints"]
     u_min, u_max = outcome.flight.mission.vehicle.input_box()

@@ -30,7 +30,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import load_mission
 from rta.loopback import free_udp_port
-from rta.sim.closed_loop import simulate
+from tests.support.flights import simulated
 from tests.support.inject import flip_bytes, packer, truncate
 from tests.support.peers import ScriptedAutopilot, ScriptedController
 from tests.support.procs import LoopbackPair, check_setpoints, read_tlog, with_sim
@@ -302,7 +302,7 @@ def test_a_lockstep_flight_through_an_inline_daemon_avoids_the_intruder_as_rta_s
     assert controller.conn.WIRE_PROTOCOL_VERSION == "2.0", "mavutil switched to MAVLink 2"
     assert stats.core["setpoints_answered"] >= result["setpoints"]
     assert stats.core.get("setpoint_out_of_order", 0) == 0
-    expected = simulate(mission).result
+    expected = simulated(path, "c3bf").result
     assert expected["intervention_s"] > 1.0, "the filter has work to do in this encounter"
     # lockstep is deterministic and the filter sees the same wire-rounded inputs as in
     # rta sim (the controller copies the autopilot's float32 fields): the same flight

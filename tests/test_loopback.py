@@ -8,7 +8,6 @@ once end to end, and a real-time flight checks the non-lockstep path.
 """
 
 import json
-from functools import cache
 from pathlib import Path
 
 import pytest
@@ -16,18 +15,13 @@ import pytest
 from fixedwing.mission import load_mission
 from rta.cli import main
 from rta.loopback import run_loopback
-from rta.sim.closed_loop import simulate
+from tests.support.flights import simulated
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SEED = sorted(CONFIGS.glob("seed-*-170.yaml"))
 FILTERS = ["c3bf", "c3bf-backstep", "molnar"]
 
 pytestmark = [pytest.mark.loopback, pytest.mark.slow]
-
-
-@cache
-def simulated(path: Path, filter_name: str) -> dict:
-    return simulate(load_mission(path).with_filter(filter_name)).result
 
 
 @pytest.mark.parametrize("filter_name", FILTERS)
@@ -41,7 +35,7 @@ def test_lockstep_loopback_agrees_with_rta_sim(path, filter_name, tmp_path):
     assert result["failsafe_events"] == 0
     assert result["setpoints_accepted"] >= result["setpoints"]
     assert not result["setpoints_rejected"]
-    expected = simulated(path, filter_name)
+    expected = simulated(path, filter_name).result
     assert result["min_separation_m"] == pytest.approx(expected["min_separation_m"], abs=1.0)
     for key in ("max_path_deviation_m", "rms_path_deviation_m"):
         assert result[key] == pytest.approx(expected[key], rel=0.05, abs=0.5)

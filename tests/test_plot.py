@@ -1,4 +1,3 @@
-import functools
 import math
 from pathlib import Path
 
@@ -10,7 +9,7 @@ from fixedwing.mission import load_mission
 from rta.barriers.c3bf import cone_value
 from rta.cli import main
 from rta.plot import barrier_traces, plot_flight
-from rta.sim.closed_loop import simulate
+from tests.support.flights import simulated
 
 pytest.importorskip("matplotlib")
 
@@ -27,10 +26,9 @@ def test_rta_sim_plot_writes_a_png(tmp_path):
     assert len(data) > 10_000
 
 
-@functools.cache
 def _run(name: str, filter_name: str = "c3bf"):
-    mission = load_mission(CONFIGS / f"{name}.yaml").with_filter(filter_name)
-    return mission, simulate(mission, keep_steps=True)
+    path = CONFIGS / f"{name}.yaml"
+    return load_mission(path).with_filter(filter_name), simulated(path, filter_name)
 
 
 def test_barrier_of_traffic_matches_cone_value_at_one_sample():

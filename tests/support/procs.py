@@ -269,18 +269,27 @@ class LoopbackPair:
         return self.autopilots[-1]
 
     def start(self, daemon_ready_s: float = 30.0) -> None:
-        """Start the daemon, wait until it serves, then start the autopilot."""
-        self.start_daemon(daemon_ready_s)
+        """Start the daemon and the autopilot together; return once the daemon serves.
+
+        The autopilot waits for the daemon's heartbeat (``--wait-rta``) before it flies,
+        so both can start at once and import in parallel.
+        """
+        daemon = self._spawn_daemon()
         self.start_autopilot()
+        daemon.wait_log(r"RTA daemon \(", daemon_ready_s)
 
     def start_daemon(self, ready_s: float = 30.0, options: tuple[str, ...] = ()) -> Proc:
         """Start one more daemon (its own log file, ``options`` added to its command line)
         and wait until its loop runs."""
+        proc = self._spawn_daemon(options)
+        proc.wait_log(r"RTA daemon \(", ready_s)
+        return proc
+
+    def _spawn_daemon(self, options: tuple[str, ...] = ()) -> Proc:
         n = len(self.daemons) + 1
         argv = [*daemon_command(self.config, self.log_dir / f"daemon-{n}"), *options]
         proc = Proc(f"rta daemon #{n}", argv, self.log_dir / f"daemon-{n}.log", self.cwd, self.env)
         self.daemons.append(proc)
-        proc.wait_log(r"RTA daemon \(", ready_s)
         return proc
 
     def start_autopilot(self, result_path: Path | None = None) -> Proc:
