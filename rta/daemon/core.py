@@ -51,7 +51,7 @@ from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
-from rta.daemon.own_state import OwnState
+from rta.daemon.own_state import CLOCK_JUMP_S, OwnState
 from rta.daemon.setpoints import (
     AutopilotSetpoints,
     ControllerSetpoints,
@@ -86,7 +86,7 @@ _AUTOPILOT_ONLY = _OWN_STATE_TYPES | {
 }
 _TYPE_MASK = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 #: A setpoint stamped further behind the newest one (ms) comes from a restarted sender.
-_RESTART_BEHIND_MS = 2000
+_RESTART_BEHIND_MS = round(CLOCK_JUMP_S * 1000.0)
 
 
 class Answer:
@@ -125,7 +125,6 @@ class RTACore:
         self.autopilot_component_id = ids.autopilot_component_id
         self.thrust_map = mission.vehicle.thrust.thrust_map()
         self.encoder = mavlink2.MAVLink(None, ids.system_id, ids.rta_component_id)
-        self.inline = inline
         self.source: SetpointSource = (
             ControllerSetpoints(self.thrust_map) if inline else AutopilotSetpoints(self.thrust_map)
         )
@@ -186,7 +185,7 @@ class RTACore:
         elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
             self._set_origin(msg)
         elif kind == self.source.message_type:
-            return self._setpoint(msg)
+            return self._setpoint(msg, msg.time_boot_ms)
         return []
 
     def handle_upstream(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
@@ -207,18 +206,24 @@ class RTACore:
                 f"SET_ATTITUDE_TARGET for {msg.target_system}/{msg.target_component} dropped",
             )
             return []
-        return self._setpoint(msg)
-
-    def _setpoint(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
-        """Check, order and answer one setpoint message of :attr:`source`."""
-        kind = msg.get_type()
         latest_s = self.own.latest_vehicle_time_s
-        vehicle_ms = round(latest_s * 1000.0) if math.isfinite(latest_s) else None
+        return self._setpoint(msg, round(latest_s * 1000.0) if math.isfinite(latest_s) else None)
+
+    def _setpoint(
+        self, msg: mavlink2.MAVLink_message, vehicle_ms: int | None
+    ) -> list[mavlink2.MAVLink_message]:
+        """Check, order and answer one setpoint message of :attr:`source`.
+
+        ``vehicle_ms`` is the vehicle time to filter it at and stamp the answer with:
+        the setpoint's own for ATTITUDE_TARGET, the newest autopilot message's for an
+        inline SET_ATTITUDE_TARGET (None before any).
+        """
+        kind = msg.get_type()
         setpoint = self.source.offer(msg)
         if setpoint is None:
             why = self.source.last_rejection or "unusable"
             self.count("bad_setpoint", f"{kind} rejected: {why}")
-            report_ms = vehicle_ms if self.inline and vehicle_ms is not None else msg.time_boot_ms
+            report_ms = msg.time_boot_ms if vehicle_ms is None else vehicle_ms
             if not self._report_due("bad_setpoint", report_ms):
                 return []
             text = _SETPOINT_PROBLEMS.get(why, why)
@@ -235,9 +240,9 @@ class RTACore:
             )
             return []
         self._newest_setpoint_ms = setpoint.time_boot_ms
-        if self.inline:
-            if vehicle_ms is None:
-                return self.hold("no_state", "no autopilot telemetry yet")
+        if vehicle_ms is None:
+            return self.hold("no_state", "no autopilot telemetry yet")
+        if vehicle_ms != setpoint.time_boot_ms:
             setpoint = dataclasses.replace(setpoint, time_boot_ms=vehicle_ms)
         return self.answer(setpoint)
 

@@ -47,11 +47,18 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["CLOCK_JUMP_CONFIRMATIONS", "CLOCK_JUMP_SILENCE_S", "OwnState", "StateSample"]
+__all__ = [
+    "CLOCK_JUMP_S",
+    "CLOCK_JUMP_CONFIRMATIONS",
+    "CLOCK_JUMP_SILENCE_S",
+    "OwnState",
+    "StateSample",
+]
 
 _MAX_POSITION_M = 1.0e7
 _MAX_AIRSPEED_MPS = 1000.0
-_CLOCK_RESET_S = 2.0
+#: A clock that moves further than this (s), either way, has jumped: a restart or a gap.
+CLOCK_JUMP_S = 2.0
 #: Messages in a row, each within 2 s of the one before, that make the clock jump.
 CLOCK_JUMP_CONFIRMATIONS = 3
 #: Wall time without a message on the old clock before a jump is believed (s).
@@ -109,7 +116,7 @@ class OwnState:
         t = time_boot_ms / 1000.0
         now = self._clock()
         latest = self.latest_vehicle_time_s
-        if not math.isfinite(latest) or abs(t - latest) <= _CLOCK_RESET_S:
+        if not math.isfinite(latest) or abs(t - latest) <= CLOCK_JUMP_S:
             self._jump = None
             self._last_on_clock = now
             if t > latest:
@@ -117,7 +124,7 @@ class OwnState:
                 self._last_advance = now
             return "ok"
         seen = self._jump
-        count = seen[1] + 1 if seen is not None and abs(t - seen[0]) <= _CLOCK_RESET_S else 1
+        count = seen[1] + 1 if seen is not None and abs(t - seen[0]) <= CLOCK_JUMP_S else 1
         self._jump = (t, count)
         if count < CLOCK_JUMP_CONFIRMATIONS or now - self._last_on_clock < CLOCK_JUMP_SILENCE_S:
             return "behind" if t < latest else "ahead"
