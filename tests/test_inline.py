@@ -31,6 +31,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.mission import load_mission
 from rta.loopback import free_udp_port
 from tests.support.flights import simulated
+from tests.support.fuzz import HOSTILE_SETPOINTS
 from tests.support.inject import flip_bytes, packer, truncate
 from tests.support.peers import ScriptedAutopilot, ScriptedController
 from tests.support.procs import LoopbackPair, check_setpoints, read_tlog, with_sim
@@ -162,19 +163,9 @@ def _hostile_frames(rng: random.Random, now_ms: int) -> list[bytes]:
     """One round of a hostile controller: setpoints to refuse or to bound, garbage."""
     mav = packer(1, 196)
     q = [1.0, 0.0, 0.0, 0.0]
-    nan, inf = float("nan"), float("inf")
-    setpoints = [
-        (128, nan, 0.0, 0.0, 0.5),
-        (128, 0.0, inf, 0.0, 0.5),
-        (128, 0.0, 0.0, nan, 0.5),
-        (128, 0.0, 0.0, 0.0, nan),
-        (128, 0.0, 0.0, 0.0, 1.5),
-        (7, 0.0, 0.0, 0.0, 0.5),  # attitude only: not a rate setpoint
-        (128, 1e30, -1e30, 3e38, 1.0),  # finite but absurd: bounded by the filter
-    ]
     frames = [
         mav.encode_frame(mav.set_attitude_target_encode(now_ms, 1, 1, mask, q, p, r, y, t))
-        for mask, p, r, y, t in setpoints
+        for mask, p, r, y, t in HOSTILE_SETPOINTS
     ]
     frames.append(mav.encode_frame(mav.manual_control_encode(1, 1000, 1000, 1000, 1000, 0)))
     good = mav.encode_frame(mav.set_attitude_target_encode(now_ms, 1, 1, 128, q, 0, 0, 0, 0.5))
@@ -183,9 +174,10 @@ def _hostile_frames(rng: random.Random, now_ms: int) -> list[bytes]:
 
 
 def test_a_hostile_controller_gets_only_bounded_commands_through(tmp_path):
-    """Non-finite, out-of-range, attitude-only and absurd setpoints, manual control and
-    garbage on the upstream link: the daemon stays up, refuses and counts what it
-    cannot use, and every command the autopilot gets is finite and inside the limits."""
+    """Non-finite, out-of-range, attitude-only and absurd setpoints (the fuzzer's table),
+    manual control and garbage on the upstream link: the daemon stays up, refuses and
+    counts what it cannot use, and every command the autopilot gets is finite and inside
+    the limits."""
     mission = with_sim(load_mission(CONFIGS / "uav-oncoming-25.yaml"), duration_s=10.0)
     upstream_port = free_udp_port()
     rng = random.Random(7)

@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from tests.support.inject import Injector, flip_bytes, packer, truncate
 
-__all__ = ["CASES", "Fuzzer"]
+__all__ = ["CASES", "HOSTILE_SETPOINTS", "Fuzzer"]
 
 NAN = float("nan")
 INF = float("inf")
@@ -29,6 +29,19 @@ _UINT32_MAX = 2**32 - 1
 _ADSB_ALL_VALID = 0x1FF
 _FAR_AWAY_DEG = 1.5  # phantom tracks this far (>150 km) from the aircraft
 _FLOOD_BURST = 400
+#: ``(type_mask, roll rate, pitch rate, yaw rate, thrust)`` of rate setpoints that the
+#: daemon must refuse, except the last: finite but absurd, it is answered with a command
+#: inside the limits.
+HOSTILE_SETPOINTS = (
+    (128, NAN, 0, 0, 0.5),
+    (128, 0, INF, 0, 0.5),
+    (128, 0, 0, NAN, 0.5),
+    (128, 0, 0, 0, NAN),
+    (128, 0, 0, 0, 2.0),
+    (128, 0, 0, 0, -1.0),
+    (7, 0, 0, 0, 0.5),  # attitude only: not a rate setpoint
+    (128, 1e30, -1e30, 3e38, 1.0),
+)
 
 
 class Fuzzer:
@@ -185,18 +198,8 @@ class Fuzzer:
     def hostile_setpoints(self) -> None:
         """ATTITUDE_TARGET (to the daemon) that the daemon must refuse or filter into limits."""
         mav, t = self.as_autopilot, self.now_ms
-        messages = [
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], NAN, 0, 0, 0.5),
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], 0, INF, 0, 0.5),
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], 0, 0, NAN, 0.5),
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], 0, 0, 0, NAN),
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], 0, 0, 0, 2.0),
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], 0, 0, 0, -1.0),
-            mav.attitude_target_encode(t, 7, [1, 0, 0, 0], 0, 0, 0, 0.5),
-            # finite but absurd: the daemon answers with a command inside the limits
-            mav.attitude_target_encode(t, 128, [1, 0, 0, 0], 1e30, -1e30, 3e38, 1.0),
-        ]
-        for msg in messages:
+        for mask, p, q, r, thrust in HOSTILE_SETPOINTS:
+            msg = mav.attitude_target_encode(t, mask, [1, 0, 0, 0], p, q, r, thrust)
             self._daemon("hostile_setpoints", mav.encode_frame(msg))
 
     def hostile_adsb(self) -> None:
