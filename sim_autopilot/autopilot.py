@@ -8,7 +8,8 @@ One control step at simulated time ``t_k`` (every ``1 / sim.telemetry_hz``):
 
 1. send ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and VFR_HUD for ``t_k``,
    then the due ADSB_VEHICLE messages (traffic at ``t_k``), then ATTITUDE_TARGET
-   with ``time_boot_ms = t_k``: the nominal setpoint the RTA answers;
+   with ``time_boot_ms`` the boot clock at ``t_k`` (``t_k`` itself unless the RTA kept
+   the autopilot waiting before take-off): the nominal setpoint the RTA answers;
 2. read the link until the step's deadline, offering every SET_ATTITUDE_TARGET to
    the :class:`~sim_autopilot.offboard.OffboardGate`;
 3. fly the control period with the RTA's setpoint if it is fresh, else with the
@@ -170,16 +171,26 @@ class MockAutopilot:
         They are sent as soon as there is a peer to send them to: a ``udpin`` link
         learns its peers from what it hears, so until the RTA's first message they
         would go nowhere, and waiting out the repeat period after it cost start-up time.
+        The boot clock runs meanwhile, :data:`_PREFLIGHT_REPEAT_S` a repeat, and the
+        flight starts where it stands (``Flight.boot_offset_ms``): a clock that stood
+        still would make the RTA hold ("autopilot clock stopped") and never answer
+        once its first answers were lost. Answered at once, the flight starts at 0.
         """
         deadline = time.monotonic() + self.options.wait_rta_s
         nominal = self.flight.nominal()
+        repeat_ms = round(_PREFLIGHT_REPEAT_S * 1000.0)
+        repeats = 0
         while not self._stop and time.monotonic() < deadline:
             if not self.link.peers:
                 self._wait_for_peer(min(deadline, time.monotonic() + _PREFLIGHT_REPEAT_S))
                 continue
+            self.flight.boot_offset_ms = repeats * repeat_ms
+            repeats += 1
             self._send_step(nominal, heartbeat_due=True)
             if self._read_until(
-                time.monotonic() + _PREFLIGHT_REPEAT_S, answer_ms=0, stop_at_answer=True
+                time.monotonic() + _PREFLIGHT_REPEAT_S,
+                answer_ms=self.flight.time_boot_ms,
+                stop_at_answer=True,
             ):
                 log.info("RTA answered: taking off")
                 return
@@ -192,7 +203,7 @@ class MockAutopilot:
         """Handle input until the link has a peer, or until ``deadline`` (wall clock)."""
         while not self._stop and not self.link.peers and time.monotonic() < deadline:
             for msg in self.link.poll(max(deadline - time.monotonic(), 0.0)):
-                self._handle(msg, answer_ms=0)
+                self._handle(msg, answer_ms=self.flight.time_boot_ms)
 
     def _control_step(self, wall_start: float) -> None:
         flight = self.flight
@@ -217,8 +228,8 @@ class MockAutopilot:
         if not answered and self.gate.accepted:
             flight.recorder.rta_missed_steps += 1
         self._on_time = answered
-        command = self.gate.command(flight.t_s)
-        transition = self.gate.update(flight.t_s)
+        command = self.gate.command(flight.boot_time_s)
+        transition = self.gate.update(flight.boot_time_s)
         if transition is not None:
             severity = (
                 mavlink2.MAV_SEVERITY_INFO
@@ -275,7 +286,7 @@ class MockAutopilot:
         if self.gate.is_rta(msg):
             self._last_rta_heard = time.monotonic()
         if kind == "SET_ATTITUDE_TARGET":
-            if self.gate.offer(msg, self.flight.t_s):
+            if self.gate.offer(msg, self.flight.boot_time_s):
                 return msg.time_boot_ms == answer_ms
             reason = self.gate.last_rejection
             self._rejections.warning(

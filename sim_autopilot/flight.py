@@ -50,6 +50,9 @@ class Flight:
             self.plant.u_max - self.plant.u_min,
         )
         self.step_index = 0
+        #: Where the boot clock stood at t = 0 (ms): the mock autopilot's clock runs while
+        #: it waits for the RTA before take-off, as a real autopilot's does.
+        self.boot_offset_ms = 0
         self.keep_trace = keep_trace
         self._trace: dict[str, list] = {k: [] for k in ("t_s", "x", "u", "u_des", "traffic_ned_m")}
 
@@ -60,8 +63,13 @@ class Flight:
 
     @property
     def time_boot_ms(self) -> int:
-        """Simulated time as MAVLink's ``time_boot_ms``."""
-        return round(self.step_index * self.dt_s * 1000.0)
+        """The boot clock as MAVLink's ``time_boot_ms``: simulated time after the offset."""
+        return self.boot_offset_ms + round(self.step_index * self.dt_s * 1000.0)
+
+    @property
+    def boot_time_s(self) -> float:
+        """The boot clock (s): what the ``time_boot_ms`` of a message is compared with."""
+        return self.boot_offset_ms / 1000.0 + self.t_s
 
     @property
     def done(self) -> bool:

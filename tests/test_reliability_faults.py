@@ -179,6 +179,39 @@ def test_30_percent_loss_costs_half_the_answers_but_no_collision(tmp_path):
     assert result["rta_missed_steps"] > 0.35 * result["setpoints"]
 
 
+def test_answers_lost_before_take_off_delay_it_but_do_not_stall_it(tmp_path):
+    """Lockstep; every answer is lost until the boot clock reaches 1 s.
+
+    Before take-off the autopilot repeats its first step until an answer arrives. Its
+    boot clock runs meanwhile, so the daemon does not take the repeats for a stopped
+    clock and hold (with the clock standing at 0 it held after ``rta.stale_after_s``,
+    the repeats went unanswered and take-off waited out the whole ``--wait-rta``,
+    30 s). The flight then starts where the clock stands, with every step answered.
+    """
+    mission = with_sim(load_mission(CROSSING), duration_s=4.0)
+    answers = frozenset({mavlink2.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET})
+
+    def during(relay: UdpRelay, pair: LoopbackPair) -> None:
+        relay.schedule(1.0, TO_AUTOPILOT, drop_msgids=frozenset())
+
+    flown = fly(
+        tmp_path,
+        mission,
+        lockstep=True,
+        faults={TO_AUTOPILOT: {"drop_msgids": answers}},
+        during=during,
+    )
+    assert "RTA answered: taking off" in flown.logs
+    assert "no answer from the RTA" not in flown.logs
+    assert flown.relay[TO_AUTOPILOT]["dropped_cut"] >= 3
+    assert flown.daemon.get("held_clock_stopped", 0) == 0
+    result = flown.result
+    assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
+    assert result["setpoints_accepted"] >= result["setpoints"]
+    # the daemon answered the repeats as the clock moved (the relay lost those answers)
+    assert len({echo_ms for _, echo_ms in flown.setpoints if echo_ms < 1000}) >= 3
+
+
 def test_lockstep_with_5_percent_loss_waits_out_each_lost_answer_and_goes_on(tmp_path):
     mission = with_sim(load_mission(CROSSING), duration_s=30.0, lockstep_timeout_s=0.03)
     flown = fly(tmp_path, mission, lockstep=True, faults=both_ways(loss=0.05))

@@ -56,7 +56,7 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
     thrust_map = gate.thrust_map
     origin = mission.origin.geodetic()
     for msg in telemetry.origin_messages(mav, origin, 0):
-        _deliver(core, msg, gate, flight.t_s)
+        _deliver(core, msg, gate, flight.boot_time_s)
     steps: list[FilterResult] = []
     applied = np.zeros(3)
     step = 0
@@ -66,11 +66,11 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
             mav, flight, nominal, applied, step, origin, thrust_map, global_position=False
         )
         for msg in messages:
-            _deliver(core, msg, gate, flight.t_s)
+            _deliver(core, msg, gate, flight.boot_time_s)
             if keep_steps and core.last_answer is not None:
                 steps.append(core.last_answer.result)
-        command = gate.command(flight.t_s)
-        gate.update(flight.t_s)
+        command = gate.command(flight.boot_time_s)
+        gate.update(flight.boot_time_s)
         applied = flight.fly(nominal.u if command is None else command, nominal)
         step += 1
     flight.recorder.infeasible_steps = core.infeasible_steps
