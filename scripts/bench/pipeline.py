@@ -50,7 +50,10 @@ def measure_pipeline(samples: int, warmup: int, gc_setpoints: int | None = None)
     packer = mavlink2.MAVLink(None, ids.system_id, ids.autopilot_component_id)
     thrust = mission.vehicle.thrust
     thrust_map = thrust.thrust_map()
-    core = RTACore(mission)
+    # The pieces repeat one message, so the vehicle clock stands still while they run;
+    # on the wall clock the core would soon hold ("autopilot clock stopped") and the
+    # filter's piece would time the hold. Its wall clock stands still too.
+    core = RTACore(mission, clock=lambda: 0.0)
     rates = np.array([U_DES[1], U_DES[2], YAW_RATE_DES])
     state = [
         _received(packer, m)
@@ -163,8 +166,11 @@ def measure_pipeline(samples: int, warmup: int, gc_setpoints: int | None = None)
                 "autopilot",
             ),
         }
+        answered = core.counters["setpoints_answered"]
         times = round_robin({k: v[0] for k, v in parts.items()}, samples, warmup)
         tlog.close()
+    if core.counters["setpoints_answered"] - answered != samples + warmup:
+        raise RuntimeError(f"the daemon core did not answer every setpoint: {dict(core.counters)}")
     out = {}
     for name, (_, per, group) in parts.items():
         s = summarize(times[name])
