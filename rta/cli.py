@@ -8,6 +8,7 @@ import argparse
 import gc
 import json
 import logging
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -42,7 +43,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
         plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot)
         log.info("plot written to %s", args.plot)
-    json.dump(_summary(run.result), sys.stdout, indent=2)
+    json.dump(run.result, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
 
@@ -51,13 +52,17 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     import signal
 
     from rta.daemon import DaemonOptions, RTADaemon
-    from sim_autopilot.cli import signing_key_for
+    from sim_autopilot.cli import check_url, signing_key_for
 
     mission = _mission(args)
+    autopilot_url = args.autopilot or mission.mavlink.rta_url
+    check_url(autopilot_url, "--autopilot" if args.autopilot else f"{args.config}: mavlink.rta_url")
+    if args.upstream is not None:
+        check_url(args.upstream, "--upstream")
     daemon = RTADaemon(
         mission,
         DaemonOptions(
-            autopilot_url=args.autopilot or mission.mavlink.rta_url,
+            autopilot_url=autopilot_url,
             log_dir=Path(args.log_dir) if args.log_dir else None,
             signing_key=signing_key_for(mission),
             upstream_url=args.upstream,
@@ -87,13 +92,15 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
         speed=args.speed,
         log_dir=Path(args.log_dir) if args.log_dir else None,
     )
-    json.dump(_summary(result), sys.stdout, indent=2)
+    json.dump(result, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
 
 
 def _loopback_lockstep(args: argparse.Namespace, mission: Mission) -> bool:
     """Lockstep unless told otherwise: by ``--realtime``/``--speed`` or ``sim.lockstep: false``."""
+    if args.speed is not None and not 0.0 < args.speed < math.inf:
+        raise ConfigError(f"--speed needs a positive, finite factor, not {args.speed:g}")
     if args.lockstep and (args.realtime or args.speed is not None):
         raise ConfigError("--lockstep cannot be combined with --realtime or --speed")
     if args.lockstep:
@@ -101,23 +108,6 @@ def _loopback_lockstep(args: argparse.Namespace, mission: Mission) -> bool:
     if args.realtime or args.speed is not None:
         return False
     return mission.sim.lockstep
-
-
-def _summary(result: dict) -> dict:
-    keys = (
-        "scenario",
-        "filter",
-        "collision",
-        "min_separation_m",
-        "min_clearance_m",
-        "max_path_deviation_m",
-        "rms_path_deviation_m",
-        "control_effort",
-        "infeasible_steps",
-        "rta_missed_steps",
-        "failsafe_events",
-    )
-    return {k: result.get(k) for k in keys}
 
 
 def _parser() -> argparse.ArgumentParser:

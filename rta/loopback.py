@@ -22,6 +22,7 @@ import yaml
 
 from fixedwing.errors import FixedWingError
 from fixedwing.mission import Mission
+from sim_autopilot.cli import DEFAULT_LOCKSTEP_WAIT_S
 from sim_autopilot.metrics import write_result
 
 __all__ = [
@@ -94,6 +95,8 @@ def autopilot_command(
     """The command line of the mock autopilot on ``config``, writing its result to ``result``."""
     argv = [sys.executable, "-m", "sim_autopilot", "--config", str(config), "--result", str(result)]
     argv.append("--lockstep" if lockstep else "--no-lockstep")
+    # in real time too, take off only once the daemon answers: the flight is the RTA's
+    argv += ["--wait-rta", f"{DEFAULT_LOCKSTEP_WAIT_S:g}"]
     if speed is not None:
         argv += ["--speed", str(speed)]
     if trace is not None:

@@ -225,7 +225,7 @@ class MockAutopilot:
             answered = self._read_until(
                 earliest if late else scheduled, answer_ms=t_ms, stop_at_answer=late
             )
-        if not answered and self.gate.accepted:
+        if not answered:
             flight.recorder.rta_missed_steps += 1
         self._on_time = answered
         command = self.gate.command(flight.boot_time_s)

@@ -8,6 +8,7 @@ import argparse
 import gc
 import json
 import logging
+import math
 import signal
 import sys
 from collections.abc import Sequence
@@ -15,10 +16,11 @@ from pathlib import Path
 
 from fixedwing.errors import ConfigError, FixedWingError
 from fixedwing.mission import Mission, load_mission
-from mavio import SigningError, load_signing_key
+from mavio import SigningError, UrlError, load_signing_key
+from mavio.url import parse_url
 from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
 
-__all__ = ["main", "signing_key_for"]
+__all__ = ["check_url", "main", "signing_key_for"]
 
 log = logging.getLogger("sim_autopilot")
 
@@ -36,6 +38,17 @@ def signing_key_for(mission: Mission) -> bytes | None:
     return load_signing_key(path)
 
 
+def check_url(url: str, source: str) -> None:
+    """Raise :class:`ConfigError` naming ``source`` (option or key) if ``url`` is not a link URL.
+
+    A bad URL is bad usage or configuration (exit 2), found before anything starts.
+    """
+    try:
+        parse_url(url)
+    except UrlError as exc:
+        raise ConfigError(f"{source}: {exc}") from exc
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sim-autopilot",
@@ -47,9 +60,11 @@ def _parser() -> argparse.ArgumentParser:
         "--lockstep",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="advance only on the RTA's answers (default: sim.lockstep)",
+        help="advance only on the RTA's answers (default: sim.lockstep, real time with --speed)",
     )
-    parser.add_argument("--speed", type=float, help="real-time factor (not with --lockstep)")
+    parser.add_argument(
+        "--speed", type=float, help="real-time factor (implies real time; not with --lockstep)"
+    )
     parser.add_argument("--result", help="write the result JSON here at the end")
     parser.add_argument("--trace", help="write the flight's trace (.npz) here at the end")
     parser.add_argument(
@@ -72,12 +87,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     try:
+        if args.speed is not None and not 0.0 < args.speed < math.inf:
+            parser.error(f"--speed needs a positive, finite factor, not {args.speed:g}")
+        if args.speed is not None and args.lockstep:
+            parser.error("--speed is a real-time factor: it cannot be combined with --lockstep")
         mission = load_mission(args.config)
-        lockstep = mission.sim.lockstep if args.lockstep is None else args.lockstep
-        if args.speed is not None and (lockstep or not args.speed > 0):
-            parser.error("--speed needs a positive factor and real time (--no-lockstep)")
+        if args.lockstep is not None:
+            lockstep = args.lockstep
+        else:  # a speed factor asks for real time, whatever the file says
+            lockstep = mission.sim.lockstep and args.speed is None
+        listen_url = args.listen or mission.mavlink.autopilot_url
+        check_url(
+            listen_url, "--listen" if args.listen else f"{args.config}: mavlink.autopilot_url"
+        )
         options = AutopilotOptions(
-            listen_url=args.listen or mission.mavlink.autopilot_url,
+            listen_url=listen_url,
             lockstep=lockstep,
             speed=args.speed or 1.0,
             wait_rta_s=args.wait_rta

@@ -106,6 +106,8 @@ def test_loopback_pacing_follows_the_mission_unless_told(tmp_path):
     assert pacing("--speed", "4") is False
     config = str(CONFIGS / "uav-static-25.yaml")
     assert main(["loopback", "--config", config, "--lockstep", "--realtime"]) == 2
+    for speed in ("0", "-1", "nan", "inf"):
+        assert main(["loopback", "--config", config, "--speed", speed]) == 2, speed
 
 
 def test_loopback_refuses_a_bad_signing_key_before_starting(tmp_path, caplog):

@@ -6,7 +6,7 @@ from rta.cli import main
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 
-def test_rta_sim_writes_a_result(tmp_path, capsys):
+def test_rta_sim_writes_a_result_and_prints_it(tmp_path, capsys):
     result = tmp_path / "r.json"
     assert (
         main(["sim", "--config", str(CONFIGS / "uav-static-25.yaml"), "--result", str(result)]) == 0
@@ -15,6 +15,8 @@ def test_rta_sim_writes_a_result(tmp_path, capsys):
     assert data["scenario"] == "uav-static-25"
     assert data["filter"] == "c3bf"
     assert data["collision"] is False
+    assert data["rta_missed_steps"] == 0  # the core answered every step
+    assert json.loads(capsys.readouterr().out) == data, "stdout carries the whole document"
 
 
 def test_rta_sim_reports_a_bad_config_with_exit_code_2(tmp_path):

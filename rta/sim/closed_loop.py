@@ -56,7 +56,7 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
     thrust_map = gate.thrust_map
     origin = mission.origin.geodetic()
     for msg in telemetry.origin_messages(mav, origin, 0):
-        _deliver(core, msg, gate, flight.boot_time_s)
+        _deliver(core, msg, gate, flight.boot_time_s, flight.time_boot_ms)
     steps: list[FilterResult] = []
     applied = np.zeros(3)
     step = 0
@@ -65,10 +65,13 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
         messages = telemetry.step_messages(
             mav, flight, nominal, applied, step, origin, thrust_map, global_position=False
         )
+        answered = False
         for msg in messages:
-            _deliver(core, msg, gate, flight.boot_time_s)
+            answered |= _deliver(core, msg, gate, flight.boot_time_s, flight.time_boot_ms)
             if keep_steps and core.last_answer is not None:
                 steps.append(core.last_answer.result)
+        if not answered:  # the core held: counted as the autopilot counts it
+            flight.recorder.rta_missed_steps += 1
         command = gate.command(flight.boot_time_s)
         gate.update(flight.boot_time_s)
         applied = flight.fly(nominal.u if command is None else command, nominal)
@@ -78,9 +81,17 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
     return SimulationRun(flight.result(mission.rta.filter), flight, steps)
 
 
-def _deliver(core: RTACore, msg: mavlink2.MAVLink_message, gate: OffboardGate, t_s: float) -> None:
-    """Autopilot to RTA and the RTA's setpoint back, as the wire would carry them."""
+def _deliver(
+    core: RTACore, msg: mavlink2.MAVLink_message, gate: OffboardGate, t_s: float, answer_ms: int
+) -> bool:
+    """Autopilot to RTA and the RTA's setpoint back, as the wire would carry them.
+
+    True when the gate accepted a setpoint echoing ``answer_ms``: the step's answer.
+    """
     ids = core.mission.mavlink
+    answered = False
     for reply in core.handle(across_the_wire(msg, ids.system_id, ids.autopilot_component_id)):
         if reply.get_type() == "SET_ATTITUDE_TARGET":
-            gate.offer(across_the_wire(reply, ids.system_id, ids.rta_component_id), t_s)
+            setpoint = across_the_wire(reply, ids.system_id, ids.rta_component_id)
+            answered |= gate.offer(setpoint, t_s) and setpoint.time_boot_ms == answer_ms
+    return answered
