@@ -31,6 +31,12 @@ from pydantic import (
 
 from fixedwing.errors import ConfigError
 from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.plausible import (
+    ADSB_ALTITUDE_RANGE_M,
+    ADSB_MAX_HORIZONTAL_MPS,
+    ADSB_MAX_VERTICAL_MPS,
+    ORIGIN_MAX_ABS_ALTITUDE_M,
+)
 from fixedwing.thrust import ThrustMap
 
 __all__ = [
@@ -115,7 +121,9 @@ class Origin(_Section):
     lon_deg: Annotated[float, BeforeValidator(_number), Field(ge=-180, le=180)] = Field(
         description="longitude of the NED origin, degrees"
     )
-    alt_m: Number = Field(description="altitude of the NED origin, metres above mean sea level")
+    alt_m: Number = Field(
+        description="altitude of the NED origin, metres above mean sea level (|alt_m| < 20,000)"
+    )
 
     def geodetic(self) -> GeodeticOrigin:
         """The origin as a :class:`~fixedwing.geodesy.GeodeticOrigin` (NED conversions)."""
@@ -126,14 +134,20 @@ class Sim(_Section):
     """Mock-autopilot settings: physics step, duration, message rates, lockstep."""
 
     dt_s: Annotated[Positive, Field(le=1.0)] = Field(0.01, description="physics (RK4) step")
-    duration_s: Positive = Field(50.0, description="length of the flight")
+    duration_s: Positive = Field(
+        50.0, description="length of the flight (at least one setpoint period)"
+    )
     telemetry_hz: Positive = Field(
         50.0,
         description="rate of ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD and "
         "ATTITUDE_TARGET; the setpoint rate (its period must be a whole number of dt_s)",
     )
-    adsb_hz: Positive = Field(2.0, description="ADSB_VEHICLE rate per traffic aircraft")
-    lockstep: bool = Field(
+    adsb_hz: Positive = Field(
+        2.0,
+        description="ADSB_VEHICLE rate per traffic aircraft, at most telemetry_hz (each report "
+        "goes out with a setpoint step: the period is rounded to whole setpoint periods)",
+    )
+    lockstep: Annotated[bool, Field(strict=True)] = Field(
         True, description="advance a step only after the RTA answered it (or timed out)"
     )
     offboard_timeout_s: Positive = Field(
@@ -184,7 +198,8 @@ class Limits(_Section):
     roll_rate_dps: Interval = Field((-90.0, 90.0), description="[min, max] body roll rate P")
     pitch_rate_dps: Interval = Field((-30.0, 30.0), description="[min, max] body pitch rate Q")
     speed_mps: Interval = Field(
-        (90.0, 250.0), description="[min, max] airspeed kept by the RTA (stall and limit speed)"
+        (90.0, 250.0),
+        description="[min, max] airspeed kept by the RTA (stall and limit speed; min > 0)",
     )
     bank_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = Field(
         60.0, description="largest bank angle kept by the RTA"
@@ -274,8 +289,15 @@ class TrafficAircraft(_Section):
     callsign: Annotated[str, Field(max_length=8, pattern=r"^[A-Za-z0-9 ]*$")] = Field(
         "", description="up to 8 letters, digits or spaces; default derived from the address"
     )
-    position_ned_m: Vector3 = Field(description="position at t = 0")
-    velocity_ned_mps: Vector3 = Field((0.0, 0.0, 0.0), description="constant velocity")
+    position_ned_m: Vector3 = Field(
+        description="position at t = 0; origin.alt_m - down must stay within [-1,000, 50,000] "
+        "m for the whole flight (what an ADS-B report may say)"
+    )
+    velocity_ned_mps: Vector3 = Field(
+        (0.0, 0.0, 0.0),
+        description="constant velocity; ground speed up to 600 m/s, vertical speed up to 150 "
+        "m/s (what an ADS-B report may say)",
+    )
     radius_m: Positive = Field(60.0, description="true size, for the autopilot's collision check")
 
 
@@ -530,6 +552,38 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                     f"expected a waypoint distinct from the one before, found {list(b)} twice",
                 )
             )
+    if not v_lo > 0.0:
+        problems.append(
+            (
+                "vehicle.limits.speed_mps",
+                f"expected a stall speed above 0 (the model flies forward), found {v_lo:g}",
+            )
+        )
+    if not abs(m.origin.alt_m) < ORIGIN_MAX_ABS_ALTITUDE_M:
+        problems.append(
+            (
+                "origin.alt_m",
+                f"expected an altitude within +-{ORIGIN_MAX_ABS_ALTITUDE_M:g} m (the RTA "
+                f"refuses an origin beyond it), found {m.origin.alt_m:g}",
+            )
+        )
+    problems.extend(_traffic_problems(m))
+    if m.sim.duration_s < m.sim.control_period_s:
+        problems.append(
+            (
+                "sim.duration_s",
+                f"expected at least one setpoint period ({m.sim.control_period_s:g} s), "
+                f"found {m.sim.duration_s}",
+            )
+        )
+    if m.sim.adsb_hz > m.sim.telemetry_hz:
+        problems.append(
+            (
+                "sim.adsb_hz",
+                f"expected at most sim.telemetry_hz = {m.sim.telemetry_hz} (ADS-B goes out "
+                f"with a setpoint step), found {m.sim.adsb_hz}",
+            )
+        )
     seen: dict[int, int] = {}
     for i, aircraft in enumerate(m.traffic):
         if aircraft.icao in seen:
@@ -559,6 +613,41 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                 f"found {ids.rta_component_id} for both",
             )
         )
+    return problems
+
+
+def _traffic_problems(m: Mission) -> list[tuple[str, str]]:
+    """Traffic whose ADS-B reports the RTA would refuse as implausible, over the flight.
+
+    Speeds must be within what a report may say; the altitude (origin altitude minus
+    down, flat-Earth) must be, at t = 0 and at the end of the flight (it is linear in
+    between).
+    """
+    problems: list[tuple[str, str]] = []
+    low, high = ADSB_ALTITUDE_RANGE_M
+    for i, aircraft in enumerate(m.traffic):
+        vn, ve, vd = aircraft.velocity_ned_mps
+        ground_speed = math.hypot(vn, ve)
+        if ground_speed > ADSB_MAX_HORIZONTAL_MPS or abs(vd) > ADSB_MAX_VERTICAL_MPS:
+            problems.append(
+                (
+                    f"traffic[{i}].velocity_ned_mps",
+                    f"expected a ground speed up to {ADSB_MAX_HORIZONTAL_MPS:g} m/s and a "
+                    f"vertical speed up to {ADSB_MAX_VERTICAL_MPS:g} m/s (an ADS-B report "
+                    f"beyond them is refused by the RTA), found {ground_speed:g} and {abs(vd):g}",
+                )
+            )
+        down = aircraft.position_ned_m[2]
+        ends = (m.origin.alt_m - down, m.origin.alt_m - (down + vd * m.sim.duration_s))
+        if not all(low <= altitude <= high for altitude in ends):
+            problems.append(
+                (
+                    f"traffic[{i}].position_ned_m",
+                    f"expected an altitude within [{low:g}, {high:g}] m above mean sea level "
+                    f"for the whole flight (an ADS-B report beyond it is refused by the RTA), "
+                    f"found {ends[0]:g} m at t = 0 and {ends[1]:g} m at the end",
+                )
+            )
     return problems
 
 

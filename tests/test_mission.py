@@ -390,6 +390,18 @@ WRONG_TYPES = [
         "expected true or false; found 'maybe'$",
     ),
     case(
+        "quoted-yes-where-bool",
+        put("sim.lockstep", "yes"),
+        "sim.lockstep",
+        "expected true or false; found 'yes'$",
+    ),
+    case(
+        "one-where-bool",
+        put("sim.lockstep", 1),
+        "sim.lockstep",
+        "expected true or false; found 1$",
+    ),
+    case(
         "list-where-mapping",
         put("vehicle.limits", [1, 2]),
         "vehicle.limits",
@@ -553,6 +565,54 @@ WRONG_TYPES = [
 ]
 
 IMPOSSIBLE_VALUES = [
+    case(
+        "zero-stall-speed",
+        put("vehicle.limits.speed_mps", [0, 250]),
+        "vehicle.limits.speed_mps",
+        "expected a stall speed above 0 .*, found 0$",
+    ),
+    case(
+        "origin-beyond-what-the-rta-accepts",
+        put("origin.alt_m", 1e9),
+        "origin.alt_m",
+        r"expected an altitude within \+-20000 m .*, found 1e\+09$",
+    ),
+    case(
+        "traffic-faster-than-ads-b-may-say",
+        put("traffic[0].velocity_ned_mps", [0, -650, 0]),
+        "traffic[0].velocity_ned_mps",
+        "expected a ground speed up to 600 m/s .*, found 650 and 0$",
+    ),
+    case(
+        "traffic-climbing-faster-than-ads-b-may-say",
+        put("traffic[0].velocity_ned_mps", [0, -100, -160]),
+        "traffic[0].velocity_ned_mps",
+        "found 100 and 160$",
+    ),
+    case(
+        "traffic-below-what-ads-b-may-say",
+        put("traffic[0].position_ned_m", [0, 5000, 60000]),
+        "traffic[0].position_ned_m",
+        r"expected an altitude within \[-1000, 50000\] m .*, found -59100 m at t = 0",
+    ),
+    case(
+        "traffic-descending-out-of-ads-b-range",
+        put("traffic[0].velocity_ned_mps", [0, -100, 100]),
+        "traffic[0].position_ned_m",
+        "found .* m at the end$",
+    ),
+    case(
+        "flight-shorter-than-one-setpoint",
+        put("sim.duration_s", 0.001),
+        "sim.duration_s",
+        r"expected at least one setpoint period \(0.02 s\), found 0.001$",
+    ),
+    case(
+        "ads-b-faster-than-the-setpoints",
+        put("sim.adsb_hz", 500),
+        "sim.adsb_hz",
+        "expected at most sim.telemetry_hz = 50.0 .*, found 500",
+    ),
     case(
         "negative-vehicle-radius",
         put("vehicle.radius_m", -1),

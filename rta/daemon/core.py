@@ -49,6 +49,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing import dubins
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
+from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
 from rta.daemon.own_state import CLOCK_JUMP_S, OwnState
@@ -274,7 +275,7 @@ class RTACore:
         if not (
             abs(lat) <= 90.0
             and abs(lon) <= 180.0
-            and abs(alt) < 20_000.0
+            and abs(alt) < ORIGIN_MAX_ABS_ALTITUDE_M
             and all(abs(c) <= _MAX_HOME_OFFSET_M for c in offset)  # False for NaN
         ):
             self.count("bad_origin", f"{msg.get_type()} with an impossible origin ignored")

@@ -33,15 +33,17 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.plausible import (
+    ADSB_ALTITUDE_RANGE_M,
+    ADSB_MAX_HORIZONTAL_MPS,
+    ADSB_MAX_VERTICAL_MPS,
+)
 from rta.filter.nearby import TrafficSnapshot
 
 __all__ = ["TrafficTable"]
 
 _NEEDED = mavlink2.ADSB_FLAGS_VALID_COORDS | mavlink2.ADSB_FLAGS_VALID_ALTITUDE
 _HORIZONTAL = mavlink2.ADSB_FLAGS_VALID_HEADING | mavlink2.ADSB_FLAGS_VALID_VELOCITY
-_MAX_HORIZONTAL_MPS = 600.0
-_MAX_VERTICAL_MPS = 150.0
-_ALTITUDE_RANGE_M = (-1000.0, 50_000.0)
 
 
 class TrafficTable:
@@ -128,15 +130,15 @@ class TrafficTable:
         if abs(msg.lat) > 900_000_000 or abs(msg.lon) > 1_800_000_000:
             return "lat_lon_out_of_range"
         altitude = msg.altitude / 1000.0
-        if not _ALTITUDE_RANGE_M[0] <= altitude <= _ALTITUDE_RANGE_M[1]:
+        if not ADSB_ALTITUDE_RANGE_M[0] <= altitude <= ADSB_ALTITUDE_RANGE_M[1]:
             return "altitude_out_of_range"
         if msg.flags & _HORIZONTAL == _HORIZONTAL:
             if msg.heading >= 36000:
                 return "heading_out_of_range"
-            if msg.hor_velocity / 100.0 > _MAX_HORIZONTAL_MPS:
+            if msg.hor_velocity / 100.0 > ADSB_MAX_HORIZONTAL_MPS:
                 return "speed_out_of_range"
         if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID and (
-            abs(msg.ver_velocity / 100.0) > _MAX_VERTICAL_MPS
+            abs(msg.ver_velocity / 100.0) > ADSB_MAX_VERTICAL_MPS
         ):
             return "speed_out_of_range"
         return None

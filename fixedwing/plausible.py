@@ -1,0 +1,23 @@
+"""What a report can plausibly say: bounds shared by the daemon's checks and the mission file.
+
+The daemon refuses ADS-B reports and NED origins outside these bounds (each refusal
+counted and logged), so the mission file refuses traffic and an origin that would
+produce them: a scenario could otherwise fly an aircraft that the RTA is never told
+about, and a result would report its collision as the filter's.
+"""
+
+__all__ = [
+    "ADSB_MAX_HORIZONTAL_MPS",
+    "ADSB_MAX_VERTICAL_MPS",
+    "ADSB_ALTITUDE_RANGE_M",
+    "ORIGIN_MAX_ABS_ALTITUDE_M",
+]
+
+#: Largest ground speed an ADS-B report may give (m/s).
+ADSB_MAX_HORIZONTAL_MPS = 600.0
+#: Largest vertical speed, up or down, an ADS-B report may give (m/s).
+ADSB_MAX_VERTICAL_MPS = 150.0
+#: Altitudes an ADS-B report may give (m above mean sea level).
+ADSB_ALTITUDE_RANGE_M = (-1000.0, 50_000.0)
+#: Largest |altitude| of a NED origin (GPS_GLOBAL_ORIGIN, HOME_POSITION; m).
+ORIGIN_MAX_ABS_ALTITUDE_M = 20_000.0
