@@ -710,9 +710,11 @@ def _loopback_findings(doc: dict) -> list[dict]:
                 "busy, so on a loaded machine these are upper bounds). The autopilot sends "
                 "5-6 datagrams per step; each `sendto` that wakes the peer is a system call "
                 "and a wake-up, and the woken peer can take the CPU from the sender.",
-                "Tried twice and reverted, no measurable gain: one datagram per step (several "
-                "frames per datagram are legal and `scan_datagram` reads them), and sending "
-                "each message as soon as it is built. The wake-ups themselves stay; only "
+                "Tried: sending each message as soon as it is built (no gain), and one "
+                "datagram per step (several frames per datagram are legal and "
+                "`scan_datagram` reads them): about 5 % faster in docs/optimisation.md's "
+                "sixth round, not adopted because the fault relay of the tests drops, delays "
+                "and thins datagrams one message each. The wake-ups themselves stay; only "
                 "busy-polling (a core per process) would remove them.",
                 aside=True,
             )
