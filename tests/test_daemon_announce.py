@@ -5,6 +5,7 @@ that started first lost its first heartbeat and used to wait a whole second for 
 next one, which delayed the start of a flight by that second.
 """
 
+import re
 import subprocess
 import time
 
@@ -66,3 +67,42 @@ def test_heartbeats_are_frequent_until_the_autopilot_is_heard_then_once_a_second
         autopilot.close()
         daemon.terminate()  # SIGTERM to our own child's pid
         daemon.wait(timeout=10)
+
+
+def test_a_daemon_that_never_hears_its_autopilot_says_so(tmp_path):
+    """Heartbeats from system 7 only (the mission says 1): after 3 s the daemon warns,
+    naming the ids it listens for and how many messages came from other senders."""
+    mission = load_mission(CONFIG)
+    port = free_udp_port()
+    link = mission.mavlink.model_copy(update={"rta_url": f"udpout:127.0.0.1:{port}"})
+    config = write_mission(mission.model_copy(update={"mavlink": link}), tmp_path / "m.yaml")
+    stranger = MavEndpoint(f"udpin:127.0.0.1:{port}", 7, 1)
+    log_path = tmp_path / "daemon.log"
+    with log_path.open("w") as log_file:
+        daemon = subprocess.Popen(
+            daemon_command(config, tmp_path / "logs"), stdout=subprocess.DEVNULL, stderr=log_file
+        )
+        try:
+            deadline = time.monotonic() + START_S
+            while not _daemon_heartbeats(stranger, 0.2):
+                assert time.monotonic() < deadline, f"no heartbeat within {START_S:.0f} s"
+            end = time.monotonic() + 4.5
+            while time.monotonic() < end:
+                stranger.send(
+                    stranger.mav.heartbeat_encode(
+                        mavlink2.MAV_TYPE_FIXED_WING,
+                        mavlink2.MAV_AUTOPILOT_GENERIC,
+                        0,
+                        0,
+                        mavlink2.MAV_STATE_ACTIVE,
+                    )
+                )
+                _daemon_heartbeats(stranger, 0.25)
+        finally:
+            stranger.close()
+            daemon.terminate()  # SIGTERM to our own child's pid
+            daemon.wait(timeout=10)
+    text = log_path.read_text()
+    assert "nothing heard from the autopilot 1/1 on udpout:127.0.0.1:" in text, text
+    assert re.search(r"for \d+ s \(([1-9]\d*) messages from other senders\)", text), text
+    assert "mavlink.system_id" in text

@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from fixedwing.thrust import ThrustMap
-from rta.barriers.base import RowBlock
+from rta.barriers.base import BarrierRow, RowBlock
 from rta.daemon.core import RTACore
 from rta.daemon.logs import InterventionLog
 from rta.daemon.own_state import CLOCK_JUMP_SILENCE_S, OwnState
@@ -347,10 +347,15 @@ def test_a_pressure_altitude_is_used_as_it_is_and_counted():
 
 
 def test_the_core_counts_traffic_rejections_by_reason():
+    """Every rejection is counted; the first is reported on the link (then one per 2 s)."""
     core = ready_core()
+    replies = []
     for fields, count in (({"heading": 36000}, 2), ({"lat": 2_000_000_000}, 1), ({"tslc": 50}, 3)):
         for _ in range(count):
-            assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, **fields)) == []
+            replies += core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, **fields))
+    assert [(m.severity, m.text) for m in replies] == [
+        (mavlink2.MAV_SEVERITY_WARNING, f"RTA ignoring ADS-B {ICAO:06X}: heading_out_of_range")
+    ]
     spoofed = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)
     assert core.handle(over_the_wire(spoofed, system_id=2, component_id=1)) == []
     assert core.counters["adsb_heading_out_of_range"] == 2
@@ -632,11 +637,16 @@ def test_the_core_holds_when_part_of_the_state_is_stale():
 
 
 @pytest.mark.parametrize(("system_id", "component_id"), [(1, 190), (1, 191), (2, 1)])
-def test_the_core_ignores_a_setpoint_from_a_wrong_source(system_id, component_id):
+def test_the_core_ignores_a_setpoint_from_a_wrong_source(system_id, component_id, caplog):
     core = ready_core()
     spoofed = setpoint(1000, [3.0, 1.0, 0.3], system_id=system_id, component_id=component_id)
     assert core.handle(spoofed) == [], "no reply, not even a report, to a spoofed setpoint"
     assert core.counters["spoofed_source"] == 1
+    # a mission with the wrong ids looks like this too: the log says which ids are expected
+    assert (
+        f"ATTITUDE_TARGET from {system_id}/{component_id} ignored: the autopilot is 1/1 "
+        "(mavlink.system_id, mavlink.autopilot_component_id)" in caplog.text
+    )
     assert core.counters["setpoints_answered"] == 0
     assert core.last_answer is None
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1000)))  # the real one is answered
@@ -748,6 +758,59 @@ def test_an_intervention_that_toggles_every_setpoint_is_reported_once_per_two_se
         statustexts += sum(m.get_type() == "STATUSTEXT" for m in replies)
     assert core.counters["interventions"] == 100
     assert statustexts == 2, "one at the first intervention, one 2 s later"
+
+
+def test_inside_a_collision_sphere_every_setpoint_says_separation_is_lost():
+    """Already inside, the range-rate row may pass the desired command (here the range
+    opens fast enough by itself: the object is 10 m to the side, the collision radius 30
+    m). Separation is lost all the same: each such setpoint is counted, the first of
+    every 2 s reported CRITICAL on the link, and the step names the objects it is inside."""
+    core = ready_core()
+    core.handle(adsb([10.0, 0.0, -150.0], [0, 0, 0], ORIGIN))
+    name = f"c3bf:icao-{ICAO:06X}"
+    statustexts, commands = [], 0
+    for k in range(150):  # 3 s at 50 Hz
+        t_ms = 1000 + 20 * k
+        for msg in state(t_ms):
+            core.handle(msg)
+        replies = core.handle(setpoint(t_ms))
+        commands += kinds(replies).count("SET_ATTITUDE_TARGET")
+        statustexts += [m for m in replies if m.get_type() == "STATUSTEXT"]
+    assert commands == 150
+    result = core.last_answer.result
+    assert result.status == "pass" and not result.intervened
+    assert result.violated and result.inside == (name,)
+    assert core.counters["inside_collision_sphere"] == 150
+    assert core.summary()["inside_collision_sphere"] == 150
+    assert [m.text for m in statustexts] == [f"RTA separation lost: inside {name}"] * 2
+    assert {m.severity for m in statustexts} == {mavlink2.MAV_SEVERITY_CRITICAL}
+
+
+def test_an_intervention_log_line_names_the_objects_the_aircraft_is_inside(tmp_path):
+    rows = RowBlock.from_rows(
+        [BarrierRow("c3bf:icao-B20001", -3.0, 5.0, np.zeros(3), violated=True),
+         BarrierRow("speed_min", 1.0, 0.0, np.zeros(3))]
+    )  # fmt: skip
+    result = FilterResult(
+        u=np.zeros(3),
+        u_des=np.zeros(3),
+        rows=rows,
+        slack=np.zeros(2),
+        infeasible=False,
+        violated=True,
+        intervened=False,
+        status="pass",
+        solve_time_s=0.0,
+        yaw_rate_ref_radps=None,
+        dropped=0,
+        binding=np.zeros(2, dtype=bool),
+    )
+    path = tmp_path / "interventions.jsonl"
+    log = InterventionLog(path)
+    log.write(20, result)
+    log.close()
+    line = json.loads(path.read_text())
+    assert line["violated"] is True and line["inside"] == ["c3bf:icao-B20001"]
 
 
 def test_an_unusable_setpoint_is_reported_on_the_link_at_most_once_per_two_seconds(caplog):

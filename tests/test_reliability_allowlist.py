@@ -81,7 +81,9 @@ def test_setpoints_telemetry_and_traffic_from_the_wrong_senders_change_nothing(t
         daemon_log = pair.daemon.log_text()
         autopilot_log = pair.autopilot.log_text()
         setpoints = read_tlog(pair.tlog(), {"SET_ATTITUDE_TARGET"})
-    spoof_lines = len(re.findall(r"ignored \(\d+ so far\)", daemon_log))
+    spoof_lines = len(
+        re.findall(r"ignored(?:: the autopilot is [^(]*\([^)]*\))? \(\d+ so far\)", daemon_log)
+    )
     observed = {
         "sent_to_autopilot": dict(to_autopilot),
         "sent_to_daemon": dict(to_daemon),

@@ -149,8 +149,7 @@ class RTACore:
         self.last_answer = None
         kind = msg.get_type()
         if kind == "ADSB_VEHICLE":
-            self._traffic(msg)
-            return []
+            return self._traffic(msg)
         if kind not in _AUTOPILOT_ONLY:
             return []
         if (msg.get_srcSystem(), msg.get_srcComponent()) != (
@@ -159,7 +158,9 @@ class RTACore:
         ):
             self.count(
                 "spoofed_source",
-                f"{kind} from {msg.get_srcSystem()}/{msg.get_srcComponent()} ignored",
+                f"{kind} from {msg.get_srcSystem()}/{msg.get_srcComponent()} ignored: the "
+                f"autopilot is {self.system_id}/{self.autopilot_component_id} "
+                "(mavlink.system_id, mavlink.autopilot_component_id)",
             )
             return []
         time_boot_ms = getattr(msg, "time_boot_ms", None)
@@ -247,20 +248,31 @@ class RTACore:
             setpoint = dataclasses.replace(setpoint, time_boot_ms=vehicle_ms)
         return self.answer(setpoint)
 
-    def _traffic(self, msg: mavlink2.MAVLink_message) -> None:
+    def _traffic(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
+        """Offer an ADS-B report to the table; a rejected aircraft is reported on the link.
+
+        The operator hears of traffic the RTA cannot protect against (at most one
+        STATUSTEXT every 2 s of vehicle time); reports before the NED origin is known
+        are only counted, since the hold already says the RTA is waiting for it.
+        """
         if msg.get_srcSystem() != self.system_id:
             self.count("spoofed_source", f"ADSB_VEHICLE from system {msg.get_srcSystem()}")
-            return
+            return []
         now = self.own.latest_vehicle_time_s
         evicted = self.traffic.rejected["evicted_far_track"]
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
+            if reason != "no_origin" and math.isfinite(now):
+                if self._report_due("adsb_rejected", round(now * 1000.0)):
+                    text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
+                    return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
         elif self.traffic.rejected["evicted_far_track"] > evicted:
             self.count(
                 "tracks_evicted",
                 f"traffic table full: its farthest track made room for {msg.ICAO_address:06X}",
             )
+        return []
 
     def _set_origin(self, msg: mavlink2.MAVLink_message) -> None:
         """Take the NED origin from GPS_GLOBAL_ORIGIN, or from HOME_POSITION until one comes.
@@ -355,6 +367,11 @@ class RTACore:
                 names = ", ".join(r.name for r in result.active_rows[:3]) or result.status
                 out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
         self._intervening = result.intervened
+        if result.violated:
+            text = f"RTA separation lost: inside {', '.join(result.inside)}"
+            self.count("inside_collision_sphere", text)
+            if self._report_due("inside_collision_sphere", setpoint.time_boot_ms):
+                out.append(self.status(mavlink2.MAV_SEVERITY_CRITICAL, text))
         return out
 
     def _report_due(self, report: str, t_ms: int) -> bool:

@@ -1,5 +1,7 @@
 """The daemon's JSON-lines log of interventions: one line per filtered setpoint that changed.
 
+Also one per setpoint filtered inside an object's collision sphere, changed or not
+(``violated``: separation is lost, and the rows that say so are listed as ``inside``).
 Each line holds the vehicle time, the status, the infeasible and violated flags,
 ``u_des`` and ``u`` (``[A_T, P, Q]``, m/s^2 and rad/s), the solver time, ``R*`` and
 the binding barriers with their ``h``. Lines are buffered and handed to the
@@ -58,6 +60,7 @@ class InterventionLog:
             "solve_time_us": round(result.solve_time_s * 1e6, 1),
             "yaw_rate_ref_radps": result.yaw_rate_ref_radps,
             "active": [{"name": r.name, "h": float(r.h)} for r in result.active_rows],
+            "inside": list(result.inside),
             "dropped_objects": result.dropped,
         }
         self._file.write(json.dumps(record) + "\n")

@@ -11,7 +11,11 @@ The heartbeat goes out once a second, and every 0.1 s until the autopilot is fir
 heard: an autopilot listening on ``udpin`` learns where the daemon is from what it
 receives, so a heartbeat sent before its socket was open is lost, and waiting a
 whole second for the next one delayed every start in which the daemon came up first.
-Origin requests and the watchdog keep the one-second period.
+While the NED origin is unknown it is requested once a second, and at once when it is
+lost (an autopilot reboot drops it), so a rebooted autopilot is served again without
+waiting out the period. The watchdog runs once a second; while nothing at all has come
+from the autopilot it warns after 3 s and every 10 s (a wrong port, URL or ids would
+otherwise only show as silence).
 
 Logs, when a log directory is given: every message received and sent in a
 ``.tlog`` (readable by pymavlink's ``mavlogdump.py``) and every intervention as a
@@ -62,6 +66,9 @@ _ANNOUNCE_PERIOD_S = 0.1  # heartbeat period until the autopilot is first heard
 _POLL_S = 0.05
 _EXPIRE_PERIOD_S = 0.5
 _UNFILTERED_REPORT_PERIOD_S = 2.0
+#: Never heard from the autopilot: warn after this long (s), then every period.
+_UNHEARD_WARN_AFTER_S = 3.0
+_UNHEARD_WARN_PERIOD_S = 10.0
 #: What the daemon says that the controller also hears in inline mode.
 _TO_CONTROLLER = frozenset({"HEARTBEAT", "STATUSTEXT", "NAMED_VALUE_INT"})
 #: Offboard setpoint and control messages that inline mode does not pass on.
@@ -155,8 +162,11 @@ class RTADaemon:
         self._stop = False
         self._last_heartbeat = -math.inf
         self._last_check = -math.inf
+        self._last_origin_request = -math.inf
         self._last_expire = -math.inf
         self._last_autopilot_wall = -math.inf
+        self._started = time.monotonic()
+        self._last_unheard_warning = -math.inf
         self._answer_times = AnswerTimes()
 
     def request_stop(self) -> None:
@@ -175,6 +185,7 @@ class RTADaemon:
         )
         if self.upstream is not None:
             log.info("inline: filtering SET_ATTITUDE_TARGET from %s", self.options.upstream_url)
+        self._started = time.monotonic()
         try:
             while not self._stop:
                 self._periodic()
@@ -248,7 +259,11 @@ class RTADaemon:
         for i, reply in enumerate(replies):
             # the command comes first (RTACore.answer): its send ends the answer time
             self._send(reply, answer_started_s=started_s if i == 0 and answer is not None else None)
-        if answer is not None and answer.result.intervened and self._interventions is not None:
+        if (
+            answer is not None
+            and (answer.result.intervened or answer.result.violated)
+            and self._interventions is not None
+        ):
             self._interventions.write(answer.setpoint.time_boot_ms, answer.result)
 
     def _periodic(self) -> None:
@@ -269,11 +284,15 @@ class RTADaemon:
                     mavlink2.MAV_STATE_ACTIVE,
                 )
             )
+        if self.core.origin is None and now - self._last_origin_request >= _HEARTBEAT_PERIOD_S:
+            # at once when the origin goes (an autopilot reboot), then once a second
+            self._last_origin_request = now
+            for request in self.core.origin_requests():
+                self._send(request)
         if now - self._last_check >= _HEARTBEAT_PERIOD_S:
             self._last_check = now
-            if self.core.origin is None:
-                for request in self.core.origin_requests():
-                    self._send(request)
+            if not heard:
+                self._warn_if_unheard(now)
             silent = now - self._last_autopilot_wall
             if heard and silent > self.core.stale_after_s:
                 for reply in self.core.hold(
@@ -290,6 +309,23 @@ class RTADaemon:
                     f"{expired} ADS-B track(s) not heard for {timeout_s:g} s dropped",
                     n=expired,
                 )
+
+    def _warn_if_unheard(self, now: float) -> None:
+        """Say so while nothing has come from the autopilot: a wrong link, URL or ids."""
+        if now - self._started < _UNHEARD_WARN_AFTER_S:
+            return
+        if now - self._last_unheard_warning < _UNHEARD_WARN_PERIOD_S:
+            return
+        self._last_unheard_warning = now
+        log.warning(
+            "nothing heard from the autopilot %d/%d on %s for %.0f s (%d messages from other "
+            "senders): check the link URL and mavlink.system_id, mavlink.autopilot_component_id",
+            self.core.system_id,
+            self.core.autopilot_component_id,
+            self.options.autopilot_url,
+            now - self._started,
+            self.link.counters.get("rx_messages", 0),
+        )
 
     def _send(self, msg: mavlink2.MAVLink_message, answer_started_s: float | None = None) -> None:
         """Send and log ``msg``; ``answer_started_s``: it is a setpoint's command, time it.

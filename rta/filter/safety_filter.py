@@ -18,6 +18,7 @@ fallback (``"fallback"``, reported infeasible), and the ``none`` filter says
 
 import math
 from dataclasses import dataclass, field
+from itertools import compress
 
 import numpy as np
 
@@ -176,6 +177,11 @@ class FilterResult:
     def active_rows(self) -> tuple[BarrierRow, ...]:
         """The binding rows."""
         return tuple(self.rows[i] for i in np.flatnonzero(self.binding))
+
+    @property
+    def inside(self) -> tuple[str, ...]:
+        """Names of the rows whose object the aircraft is inside (the ``violated`` rows)."""
+        return tuple(compress(self.rows.names, self.rows.violated.tolist()))
 
 
 class SafetyFilter:
