@@ -21,12 +21,16 @@ schedule, it still gives a live RTA :data:`MIN_ANSWER_WINDOW_S` and moves on as 
 as the answer arrives, so its own lateness is not counted as the RTA's miss. In
 lockstep, the step ends as soon as the RTA's answer to this ATTITUDE_TARGET
 arrives, or after ``sim.lockstep_timeout_s`` (a missed step). After a miss the wait
-is cut to :data:`RETRY_WAIT_S` until an answer is on time again, and while no
-message from the RTA has been heard for :data:`RTA_SILENCE_S` the autopilot does
-not wait at all, so a dead RTA costs seconds, not minutes; a restarted one is
-waited for again.
+is cut to :data:`RECOVERY_FACTOR` times the slowest of the RTA's recent answer times
+(at least :data:`RETRY_WAIT_S`; a late answer to the step before counts with its own
+delay), until :data:`RECOVERY_STEPS` answers in a row are on time: an RTA that skips
+steps costs a short wait per miss, and a slow one that missed once is still waited
+for long enough to be on time again. While no message from the RTA has been heard for
+:data:`RTA_SILENCE_S` the autopilot does not wait at all, so a dead RTA costs
+seconds, not minutes; a restarted one is waited for again.
 """
 
+import collections
 import logging
 import math
 import time
@@ -56,6 +60,8 @@ __all__ = [
 log = logging.getLogger("sim_autopilot")
 
 RETRY_WAIT_S = 0.02
+RECOVERY_FACTOR = 2.0
+RECOVERY_STEPS = 50
 MIN_ANSWER_WINDOW_S = 0.005
 RTA_SILENCE_S = 2.0
 _PREFLIGHT_REPEAT_S = 0.2
@@ -122,7 +128,10 @@ class MockAutopilot:
         self._rejections = RateLimitedLog(log)
         self._stop = False
         self._last_rta_heard = -math.inf
-        self._on_time = True
+        # lockstep: on-time answers in a row, and the latest answer times (wall, s)
+        self._on_time_run = RECOVERY_STEPS
+        self._answer_delays: collections.deque[float] = collections.deque(maxlen=RECOVERY_STEPS)
+        self._previous_step: tuple[int, float] | None = None  # a missed step: (stamp, sent at)
         self._last_heartbeat = -math.inf
         self._last_origin_s = -math.inf
         self._step = 0
@@ -212,9 +221,16 @@ class MockAutopilot:
         heartbeat_due = time.monotonic() - self._last_heartbeat >= _HEARTBEAT_PERIOD_S
         self._send_step(nominal, heartbeat_due)
         if self.options.lockstep:
+            sent = time.monotonic()
             answered = self._read_until(
-                time.monotonic() + self._lockstep_wait(), answer_ms=t_ms, stop_at_answer=True
+                sent + self._lockstep_wait(), answer_ms=t_ms, stop_at_answer=True
             )
+            if answered:
+                self._answer_delays.append(time.monotonic() - sent)
+                self._on_time_run += 1
+            else:
+                self._on_time_run = 0
+            self._previous_step = None if answered else (t_ms, sent)
         else:
             next_t = (self._step + 1) * flight.period_steps * flight.dt_s
             scheduled = wall_start + next_t / self.options.speed
@@ -227,7 +243,6 @@ class MockAutopilot:
             )
         if not answered:
             flight.recorder.rta_missed_steps += 1
-        self._on_time = answered
         command = self.gate.command(flight.boot_time_s)
         transition = self.gate.update(flight.boot_time_s)
         if transition is not None:
@@ -245,11 +260,14 @@ class MockAutopilot:
         return time.monotonic() - self._last_rta_heard <= RTA_SILENCE_S
 
     def _lockstep_wait(self) -> float:
+        """How long this lockstep step waits for its answer (s); see the module docstring."""
         if not self._rta_alive():
             return 0.0
-        if self._on_time:
-            return self.mission.sim.lockstep_timeout_s
-        return min(RETRY_WAIT_S, self.mission.sim.lockstep_timeout_s)
+        timeout = self.mission.sim.lockstep_timeout_s
+        if self._on_time_run >= RECOVERY_STEPS:
+            return timeout
+        slowest = max(self._answer_delays, default=0.0)
+        return min(timeout, max(RETRY_WAIT_S, RECOVERY_FACTOR * slowest))
 
     def _send_step(self, nominal: NominalCommand, heartbeat_due: bool) -> None:
         mav = self.link.mav
@@ -287,6 +305,11 @@ class MockAutopilot:
             self._last_rta_heard = time.monotonic()
         if kind == "SET_ATTITUDE_TARGET":
             if self.gate.offer(msg, self.flight.boot_time_s):
+                previous = self._previous_step
+                if previous is not None and msg.time_boot_ms == previous[0]:
+                    # the step before's answer, late: how slow the RTA is now
+                    self._answer_delays.append(time.monotonic() - previous[1])
+                    self._previous_step = None
                 return msg.time_boot_ms == answer_ms
             reason = self.gate.last_rejection
             self._rejections.warning(
@@ -298,7 +321,7 @@ class MockAutopilot:
                 self.gate.rejected[reason],
             )
             return False
-        if kind == "COMMAND_LONG":
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(msg)
         elif kind == "NAMED_VALUE_INT" and self.gate.is_rta(msg):
             name = msg.name.decode("ascii", "replace") if isinstance(msg.name, bytes) else msg.name
@@ -307,7 +330,10 @@ class MockAutopilot:
         return False
 
     def _command(self, msg: mavlink2.MAVLink_message) -> None:
-        """Answer MAV_CMD_REQUEST_MESSAGE for the NED origin; refuse other commands."""
+        """Answer MAV_CMD_REQUEST_MESSAGE for the NED origin; refuse other commands.
+
+        COMMAND_LONG and COMMAND_INT alike: both carry the requested id in ``param1``.
+        """
         if msg.target_system not in (
             0,
             self.mission.mavlink.system_id,
