@@ -23,6 +23,12 @@ log = logging.getLogger("rta")
 
 
 def _mission(args: argparse.Namespace) -> Mission:
+    from sim_autopilot.metrics import check_output_path
+
+    for option in ("result", "plot"):
+        path = getattr(args, option, None)
+        if path:
+            check_output_path(path, f"--{option}")
     mission = load_mission(args.config)
     if getattr(args, "filter", None):
         mission = mission.with_filter(args.filter)

@@ -19,6 +19,7 @@ from fixedwing.mission import Mission, load_mission
 from mavio import SigningError, UrlError, load_signing_key
 from mavio.url import parse_url
 from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
+from sim_autopilot.metrics import check_output_path
 
 __all__ = ["check_url", "main", "signing_key_for"]
 
@@ -89,6 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.speed is not None and not 0.0 < args.speed < math.inf:
             parser.error(f"--speed needs a positive, finite factor, not {args.speed:g}")
+        if args.wait_rta is not None and not 0.0 <= args.wait_rta < math.inf:
+            parser.error(f"--wait-rta needs a number of seconds >= 0, not {args.wait_rta:g}")
         if args.speed is not None and args.lockstep:
             parser.error("--speed is a real-time factor: it cannot be combined with --lockstep")
         mission = load_mission(args.config)
@@ -96,6 +99,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             lockstep = args.lockstep
         else:  # a speed factor asks for real time, whatever the file says
             lockstep = mission.sim.lockstep and args.speed is None
+        for option, path in (("--result", args.result), ("--trace", args.trace)):
+            if path:
+                check_output_path(path, option)
         listen_url = args.listen or mission.mavlink.autopilot_url
         check_url(
             listen_url, "--listen" if args.listen else f"{args.config}: mavlink.autopilot_url"

@@ -108,8 +108,14 @@ class Flight:
         return applied
 
     def result(self, filter_name: str) -> dict:
-        """The result document of the flight so far."""
-        return self.recorder.result(self.mission.name, filter_name)
+        """The result document of the flight so far; ``completed`` says if it is all of it.
+
+        A flight stopped early (the autopilot's SIGINT or SIGTERM) still writes its
+        result, with ``duration_s`` the time flown and ``completed`` false.
+        """
+        result = self.recorder.result(self.mission.name, filter_name)
+        result["completed"] = self.done
+        return result
 
     def _record_trace(self, applied: np.ndarray, desired: np.ndarray) -> None:
         self._trace["t_s"].append(self.t_s)

@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FlightRecorder", "write_result"]
+from fixedwing.errors import ConfigError
+
+__all__ = ["FlightRecorder", "check_output_path", "write_result"]
 
 _INTERVENTION_TOL = 1e-6
 
@@ -108,6 +110,20 @@ class FlightRecorder:
 def _finite(value: float) -> float | None:
     value = float(value)
     return value if math.isfinite(value) else None
+
+
+def check_output_path(path: str | Path, option: str) -> None:
+    """Raise :class:`ConfigError` if no file can be written at ``path`` (given as ``option``).
+
+    Checked before the flight, so that a run does not fly to the end to find it cannot
+    write what it was asked for. Missing folders are fine (they are made).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {path}: is a directory, expected a file name")
+    existing = next((folder for folder in path.parents if folder.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise ConfigError(f"{option} {path}: {existing} is a file, not a folder")
 
 
 def write_result(result: dict, path: str | Path) -> None:

@@ -19,6 +19,7 @@ from sim_autopilot.flight import Flight
 __all__ = [
     "ADSB_FLAGS",
     "quaternion_from_euler",
+    "euler_on_the_wire",
     "heading_cdeg",
     "heartbeat",
     "state_messages",
@@ -54,6 +55,20 @@ def quaternion_from_euler(phi: float, theta: float, psi: float) -> list[float]:
         cr * sp * cy + sr * cp * sy,
         cr * cp * sy - sr * sp * cy,
     ]
+
+
+def euler_on_the_wire(phi: float, theta: float, psi: float) -> tuple[float, float, float]:
+    """The same attitude as 3-2-1 Euler angles in ATTITUDE's ranges (rad).
+
+    Roll and yaw in [-pi, pi], pitch in [-pi/2, pi/2]: the plant integrates the angles
+    freely, so a loop or a long turn leaves them outside. A pitch beyond the vertical is
+    the same rotation as ``(phi + pi, pi - theta, psi + pi)``. Angles already in range are
+    passed on unchanged.
+    """
+    theta = math.remainder(theta, 2.0 * math.pi)
+    if abs(theta) > math.pi / 2:
+        phi, theta, psi = phi + math.pi, math.copysign(math.pi, theta) - theta, psi + math.pi
+    return math.remainder(phi, 2.0 * math.pi), theta, math.remainder(psi, 2.0 * math.pi)
 
 
 def heading_cdeg(north: float, east: float) -> int:
@@ -108,7 +123,7 @@ def state_messages(
     v = dubins.velocity_ned(x)
     heading = heading_cdeg(v[0], v[1])
     out = [
-        mav.attitude_encode(time_boot_ms, x[3], x[4], x[5], *rates_body_radps),
+        mav.attitude_encode(time_boot_ms, *euler_on_the_wire(x[3], x[4], x[5]), *rates_body_radps),
         mav.local_position_ned_encode(time_boot_ms, x[0], x[1], x[2], v[0], v[1], v[2]),
     ]
     if global_position:

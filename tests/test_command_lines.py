@@ -1,8 +1,10 @@
 """The command lines of DESIGN.md section 9 as a harness drives them: options and exit codes."""
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -17,6 +19,14 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SEED = CONFIGS / "seed-oncoming-170.yaml"
 
 
+def autopilot_argv(config: Path, result_path: Path, speed: float) -> list[str]:
+    """``sim-autopilot`` at ``--speed`` on a free port (no RTA), writing its result."""
+    return [
+        sys.executable, "-m", "sim_autopilot", "--config", str(config),
+        "--listen", "udpin:127.0.0.1:0", "--speed", str(speed), "--result", str(result_path),
+    ]  # fmt: skip
+
+
 def test_speed_alone_flies_a_lockstep_mission_in_real_time_and_counts_every_unanswered_step(
     tmp_path,
 ):
@@ -28,19 +38,7 @@ def test_speed_alone_flies_a_lockstep_mission_in_real_time_and_counts_every_unan
     config = write_mission(mission, tmp_path / "mission.yaml")
     result_path = tmp_path / "result.json"
     run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "sim_autopilot",
-            "--config",
-            str(config),
-            "--listen",
-            "udpin:127.0.0.1:0",
-            "--speed",
-            "10",
-            "--result",
-            str(result_path),
-        ],  # fmt: skip
+        autopilot_argv(config, result_path, speed=10),
         capture_output=True,
         text=True,
         timeout=60,
@@ -52,6 +50,36 @@ def test_speed_alone_flies_a_lockstep_mission_in_real_time_and_counts_every_unan
     assert result["setpoints"] == 50 and result["setpoints_accepted"] == 0
     assert result["rta_missed_steps"] == result["setpoints"]
     assert result["failsafe_events"] == 0
+    assert result["completed"] is True
+
+
+def test_a_flight_stopped_by_sigterm_writes_its_result_marked_incomplete(tmp_path):
+    mission = with_sim(load_mission(SEED), duration_s=30.0)
+    config = write_mission(mission, tmp_path / "mission.yaml")
+    result_path = tmp_path / "result.json"
+    autopilot = subprocess.Popen(
+        autopilot_argv(config, result_path, speed=1),  # fmt: skip
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        line = ""
+        while "flying" not in line:  # the flight has started
+            line = autopilot.stderr.readline()
+            assert line and time.monotonic() < deadline, "the autopilot did not start"
+        time.sleep(0.5)
+        autopilot.send_signal(signal.SIGTERM)  # our own child, by its pid
+        assert autopilot.wait(timeout=30) == 0
+    finally:
+        if autopilot.poll() is None:
+            autopilot.kill()
+            autopilot.wait()
+        autopilot.stderr.close()
+    result = json.loads(result_path.read_text())
+    assert result["completed"] is False
+    assert 0.0 < result["duration_s"] < 30.0
 
 
 @pytest.mark.parametrize(
@@ -62,6 +90,8 @@ def test_speed_alone_flies_a_lockstep_mission_in_real_time_and_counts_every_unan
         (["--speed", "-3"], "positive, finite factor"),
         (["--speed", "nan"], "positive, finite factor"),
         (["--listen", "nonsense"], "--listen: invalid MAVLink URL 'nonsense'"),
+        (["--wait-rta", "-1"], "--wait-rta needs a number of seconds >= 0"),
+        (["--wait-rta", "nan"], "--wait-rta needs a number of seconds >= 0"),
     ],
 )
 def test_sim_autopilot_usage_errors_exit_with_2(options, message, capsys, caplog):
@@ -88,3 +118,21 @@ def test_rta_daemon_refuses_a_bad_url_option_with_2(option, tmp_path, caplog):
     argv = ["daemon", "--config", str(SEED), "--log-dir", str(tmp_path), option, "tcp:nohost"]
     assert rta_main(argv) == 2
     assert f"{option}: invalid MAVLink URL 'tcp:nohost'" in caplog.text
+
+
+@pytest.mark.parametrize("command", ["sim-autopilot", "rta sim", "rta loopback"])
+@pytest.mark.parametrize("case", ["a directory", "under a file"])
+def test_an_output_path_that_cannot_be_written_is_refused_before_the_flight(
+    command, case, tmp_path, caplog
+):
+    (tmp_path / "a-file").write_text("")
+    path = tmp_path if case == "a directory" else tmp_path / "a-file" / "result.json"
+    options = ["--config", str(SEED), "--result", str(path)]
+    if command == "sim-autopilot":
+        code = autopilot_main(options)
+    else:
+        code = rta_main([command.split()[1], *options])
+    assert code == 2
+    expected = "is a directory" if case == "a directory" else "a-file is a file, not a folder"
+    assert f"--result {path}: " in caplog.text and expected in caplog.text
+    assert not list(tmp_path.glob("*.tmp")), "nothing flown, nothing half-written"

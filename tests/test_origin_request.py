@@ -28,7 +28,20 @@ def test_core_requests_both_origin_messages():
     assert all((r.target_system, r.target_component) == (1, 1) for r in requests)
 
 
-def test_autopilot_answers_an_origin_request(tmp_path):
+def _request(client: MavEndpoint, kind: str) -> mavlink2.MAVLink_message:
+    """MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN as a COMMAND_LONG or a COMMAND_INT."""
+    origin_id = mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
+    if kind == "COMMAND_INT":
+        return client.mav.command_int_encode(
+            1, 1, 0, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 0, origin_id, 0, 0, 0, 0, 0, 0
+        )
+    return client.mav.command_long_encode(
+        1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, origin_id, 0, 0, 0, 0, 0, 0
+    )
+
+
+@pytest.mark.parametrize("kind", ["COMMAND_LONG", "COMMAND_INT"])
+def test_autopilot_answers_an_origin_request(tmp_path, kind):
     mission = load_mission(CONFIG)
     port = free_udp_port()
     config = write_mission(mission, tmp_path / "m.yaml")
@@ -42,21 +55,7 @@ def test_autopilot_answers_an_origin_request(tmp_path):
         acks, origins = [], []
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline and not (acks and origins):
-            client.send(
-                client.mav.command_long_encode(
-                    1,
-                    1,
-                    mavlink2.MAV_CMD_REQUEST_MESSAGE,
-                    0,
-                    mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                )
-            )
+            client.send(_request(client, kind))
             for msg in client.poll(0.2):
                 if msg.get_type() == "COMMAND_ACK":
                     acks.append(msg)

@@ -5,7 +5,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fixedwing.dubins import body_axes_rows
 from rta.sim.wire import across_the_wire
+from sim_autopilot.telemetry import euler_on_the_wire
 
 ENCODER = mavlink2.MAVLink(None, 1, 1)
 DECODER = mavlink2.MAVLink(None)
@@ -38,3 +40,23 @@ def test_rounding_equals_pack_and_decode(name):
 def test_the_sender_is_stamped_in_the_header():
     msg = across_the_wire(MESSAGES["ATTITUDE"](), 7, 191)
     assert (msg.get_srcSystem(), msg.get_srcComponent()) == (7, 191)
+
+
+@pytest.mark.parametrize(
+    "angles",
+    [
+        (0.1, 0.2, 0.3),  # in range: unchanged
+        (9.8, 0.1, -0.4),  # rolled over three times
+        (0.2, 2.0, 1.0),  # past the vertical: the same attitude flipped
+        (-0.3, -3.79, 7.5),  # pitched over backwards, yaw after a long turn
+        (math.pi, -math.pi / 2, -math.pi),
+    ],
+)
+def test_attitude_angles_go_out_in_range_as_the_same_rotation(angles):
+    phi, theta, psi = euler_on_the_wire(*angles)
+    assert abs(phi) <= math.pi and abs(theta) <= math.pi / 2 and abs(psi) <= math.pi
+    expected, got = body_axes_rows(*angles), body_axes_rows(phi, theta, psi)
+    for row_e, row_g in zip(expected, got, strict=True):
+        assert row_g == pytest.approx(row_e, abs=1e-12)
+    if angles == (0.1, 0.2, 0.3):
+        assert (phi, theta, psi) == angles
