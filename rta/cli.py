@@ -23,22 +23,26 @@ log = logging.getLogger("rta")
 
 
 def _mission(args: argparse.Namespace) -> Mission:
-    from sim_autopilot.metrics import check_output_path
-
-    for option in ("result", "plot"):
-        path = getattr(args, option, None)
-        if path:
-            check_output_path(path, f"--{option}")
     mission = load_mission(args.config)
     if getattr(args, "filter", None):
         mission = mission.with_filter(args.filter)
     return mission
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse a ``--result`` or ``--plot`` that cannot be written, before anything flies."""
+    from sim_autopilot.metrics import check_output_path
+
+    for option, path in (("--result", args.result), ("--plot", args.plot)):
+        if path:
+            check_output_path(path, option)
+
+
 def _cmd_sim(args: argparse.Namespace) -> int:
     from rta.sim.closed_loop import simulate
     from sim_autopilot.metrics import write_result
 
+    _check_outputs(args)
     mission = _mission(args)
     run = simulate(mission, keep_steps=bool(args.plot), keep_trace=bool(args.plot))
     if args.result:
@@ -88,6 +92,7 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     from rta.loopback import loopback_command
     from sim_autopilot.cli import signing_key_for
 
+    _check_outputs(args)
     mission = _mission(args)
     signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
     result = loopback_command(

@@ -135,4 +135,5 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_the_flight(
     assert code == 2
     expected = "is a directory" if case == "a directory" else "a-file is a file, not a folder"
     assert f"--result {path}: " in caplog.text and expected in caplog.text
-    assert not list(tmp_path.glob("*.tmp")), "nothing flown, nothing half-written"
+    half_written = path.with_suffix(path.suffix + ".tmp")  # where write_result writes first
+    assert not half_written.exists(), "nothing flown, nothing half-written"

@@ -263,10 +263,10 @@ class RTACore:
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
-            if reason != "no_origin" and math.isfinite(now):
-                if self._report_due("adsb_rejected", round(now * 1000.0)):
-                    text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
-                    return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
+            reported = reason != "no_origin" and math.isfinite(now)
+            if reported and self._report_due("adsb_rejected", round(now * 1000.0)):
+                text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
+                return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
         elif self.traffic.rejected["evicted_far_track"] > evicted:
             self.count(
                 "tracks_evicted",

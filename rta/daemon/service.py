@@ -185,7 +185,6 @@ class RTADaemon:
         )
         if self.upstream is not None:
             log.info("inline: filtering SET_ATTITUDE_TARGET from %s", self.options.upstream_url)
-        self._started = time.monotonic()
         try:
             while not self._stop:
                 self._periodic()
