@@ -10,7 +10,8 @@ Modules, one job each: :mod:`~mavio.url` (connection strings), :mod:`~mavio.sign
 (keys, timestamps, the signature check), :mod:`~mavio.framing` (finding valid frames),
 :mod:`~mavio.codec` (signing policy and decoding), :mod:`~mavio.udp` and
 :mod:`~mavio.stream` (transports), :mod:`~mavio.endpoint`, :mod:`~mavio.tlog` and
-:mod:`~mavio.flush` (when buffered logs reach the disk).
+:mod:`~mavio.flush` (when buffered logs reach the disk), :mod:`~mavio.busypoll`
+(polling without blocking for a moment after input, for lockstep simulation).
 """
 
 from mavio.codec import REJECT_COUNTERS

@@ -61,9 +61,14 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 def _cmd_daemon(args: argparse.Namespace) -> int:
     import signal
 
+    from mavio.busypoll import check_busy_poll
     from rta.daemon import DaemonOptions, RTADaemon
     from sim_autopilot.cli import check_url, signing_key_for
 
+    try:
+        busy_poll_s = check_busy_poll(args.busy_poll, "--busy-poll")
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from exc
     mission = _mission(args)
     autopilot_url = args.autopilot or mission.mavlink.rta_url
     check_url(autopilot_url, "--autopilot" if args.autopilot else f"{args.config}: mavlink.rta_url")
@@ -76,6 +81,7 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
             log_dir=Path(args.log_dir) if args.log_dir else None,
             signing_key=signing_key_for(mission),
             upstream_url=args.upstream,
+            busy_poll_s=busy_poll_s,
         ),
     )
     for signum in (signal.SIGINT, signal.SIGTERM):
@@ -145,6 +151,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     daemon.add_argument(
         "--log-dir", default="rta-logs", help="telemetry and intervention logs (default rta-logs)"
+    )
+    daemon.add_argument(
+        "--busy-poll",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="after input, read without blocking for this long before waiting again: "
+        "for lockstep simulation or a spare CPU (default 0, off)",
     )
     daemon.set_defaults(run=_cmd_daemon)
 

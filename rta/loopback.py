@@ -2,7 +2,10 @@
 
 Both processes get a copy of the mission file with the link on a free loopback UDP
 port (the autopilot listens, the daemon connects) and, with ``--filter``, the
-filter name replaced. The command waits for the autopilot to finish the flight
+filter name replaced. In lockstep, on a machine with two CPUs or more, both poll
+without blocking for :data:`~mavio.busypoll.LOCKSTEP_WINDOW_S` after each message
+(:mod:`mavio.busypoll`; the daemon with ``--busy-poll``, the autopilot by its lockstep
+default). The command waits for the autopilot to finish the flight
 (bounded by a time-out), stops the daemon by its process id, and returns the
 autopilot's ground-truth result.
 """
@@ -22,6 +25,7 @@ import yaml
 
 from fixedwing.errors import FixedWingError
 from fixedwing.mission import Mission
+from mavio.busypoll import lockstep_window_s
 from sim_autopilot.cli import DEFAULT_LOCKSTEP_WAIT_S
 from sim_autopilot.metrics import write_result
 
@@ -71,9 +75,12 @@ def write_mission(mission: Mission, path: Path) -> Path:
     return path
 
 
-def daemon_command(config: Path, log_dir: Path) -> list[str]:
-    """The command line of ``rta daemon`` on mission file ``config``, logging into ``log_dir``."""
-    return [
+def daemon_command(config: Path, log_dir: Path, busy_poll_s: float = 0.0) -> list[str]:
+    """The command line of ``rta daemon`` on mission file ``config``, logging into ``log_dir``.
+
+    ``busy_poll_s`` > 0 adds ``--busy-poll`` (:mod:`mavio.busypoll`).
+    """
+    argv = [
         sys.executable,
         "-m",
         "rta",
@@ -83,6 +90,9 @@ def daemon_command(config: Path, log_dir: Path) -> list[str]:
         "--log-dir",
         str(log_dir),
     ]
+    if busy_poll_s > 0.0:
+        argv += ["--busy-poll", f"{busy_poll_s:g}"]
+    return argv
 
 
 def autopilot_command(
@@ -123,7 +133,9 @@ def run_loopback(
     trace_path = work_dir / "trace.npz" if trace else None
     log_dir = log_dir or work_dir / "logs"
     autopilot_cmd = autopilot_command(config, result_path, lockstep, speed, trace_path)
-    daemon_cmd = daemon_command(config, log_dir)
+    # in lockstep both processes poll without blocking while the other works on the step
+    # (the autopilot by its own default): each would otherwise wake on a cold CPU
+    daemon_cmd = daemon_command(config, log_dir, lockstep_window_s() if lockstep else 0.0)
     if timeout_s is None:
         pace = 1.0 if lockstep else 1.0 / (speed or 1.0)
         timeout_s = 60.0 + 2.0 * mission.sim.duration_s * pace

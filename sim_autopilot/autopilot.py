@@ -28,6 +28,11 @@ steps costs a short wait per miss, and a slow one that missed once is still wait
 for long enough to be on time again. While no message from the RTA has been heard for
 :data:`RTA_SILENCE_S` the autopilot does not wait at all, so a dead RTA costs
 seconds, not minutes; a restarted one is waited for again.
+
+Busy polling (``busy_poll_s``; the command line's default in lockstep on a machine
+with two CPUs or more): after sending a step, the autopilot reads the link without
+blocking for that long before it waits in the kernel, so an answer that comes within
+it is handled on a warm CPU (:mod:`mavio.busypoll`).
 """
 
 import collections
@@ -42,6 +47,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import Mission
 from mavio import MavEndpoint
+from mavio.busypoll import BusyWindow
 from mavio.ratelimit import RateLimitedLog
 from sim_autopilot import telemetry
 from sim_autopilot.controller import NominalCommand
@@ -88,6 +94,9 @@ class AutopilotOptions:
         Where to write the result JSON and the ``.npz`` trace.
     signing_key : bytes or None
         MAVLink 2 signing key; unsigned or wrongly signed input is then dropped.
+    busy_poll_s : float
+        After sending a step, read without blocking for this long (s) before waiting
+        for the answer in the kernel (:mod:`mavio.busypoll`); 0 always waits there.
     """
 
     listen_url: str
@@ -97,6 +106,7 @@ class AutopilotOptions:
     result_path: Path | None = None
     trace_path: Path | None = None
     signing_key: bytes | None = None
+    busy_poll_s: float = 0.0
 
 
 class MockAutopilot:
@@ -136,6 +146,7 @@ class MockAutopilot:
         self._last_origin_s = -math.inf
         self._step = 0
         self._applied = np.zeros(3)
+        self._busy = BusyWindow(options.busy_poll_s)
 
     def request_stop(self) -> None:
         """Ask the loop to end after the current step (safe from a signal handler)."""
@@ -280,6 +291,7 @@ class MockAutopilot:
             mav, self.flight, nominal, self._applied, self._step, self.origin, self.thrust_map
         ):
             self._send(msg)
+        self._busy.open()
 
     def _send_origin(self) -> None:
         self._last_origin_s = self.flight.t_s
@@ -292,8 +304,8 @@ class MockAutopilot:
         """Handle input until ``deadline`` (wall clock), or until the answer if asked to."""
         answered = False
         while True:
-            remaining = deadline - time.monotonic()
-            for msg in self.link.poll(max(remaining, 0.0)):
+            remaining = max(deadline - time.monotonic(), 0.0)
+            for msg in self.link.poll(self._busy.timeout(remaining)):
                 answered |= self._handle(msg, answer_ms)
             if self._stop or time.monotonic() >= deadline or (answered and stop_at_answer):
                 return answered

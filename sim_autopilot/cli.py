@@ -17,6 +17,7 @@ from pathlib import Path
 from fixedwing.errors import ConfigError, FixedWingError
 from fixedwing.mission import Mission, load_mission
 from mavio import SigningError, UrlError, load_signing_key
+from mavio.busypoll import LOCKSTEP_WINDOW_S, check_busy_poll, lockstep_window_s
 from mavio.url import parse_url
 from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
 from sim_autopilot.metrics import check_output_path
@@ -74,6 +75,13 @@ def _parser() -> argparse.ArgumentParser:
         help=f"seconds to wait for the RTA before take-off "
         f"(default {DEFAULT_LOCKSTEP_WAIT_S:g} in lockstep, 0 in real time)",
     )
+    parser.add_argument(
+        "--busy-poll",
+        type=float,
+        metavar="SECONDS",
+        help="after sending a step, read without blocking for this long before waiting "
+        f"(default {LOCKSTEP_WINDOW_S:g} in lockstep with two CPUs or more, else 0)",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return parser
 
@@ -92,6 +100,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--speed needs a positive, finite factor, not {args.speed:g}")
         if args.wait_rta is not None and not 0.0 <= args.wait_rta < math.inf:
             parser.error(f"--wait-rta needs a number of seconds >= 0, not {args.wait_rta:g}")
+        if args.busy_poll is not None:
+            try:
+                check_busy_poll(args.busy_poll, "--busy-poll")
+            except ValueError as exc:
+                parser.error(str(exc))
         if args.speed is not None and args.lockstep:
             parser.error("--speed is a real-time factor: it cannot be combined with --lockstep")
         mission = load_mission(args.config)
@@ -116,6 +129,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             result_path=Path(args.result) if args.result else None,
             trace_path=Path(args.trace) if args.trace else None,
             signing_key=signing_key_for(mission),
+            busy_poll_s=args.busy_poll
+            if args.busy_poll is not None
+            else (lockstep_window_s() if lockstep else 0.0),
         )
         autopilot = MockAutopilot(mission, options)
     except (ConfigError, SigningError) as exc:
@@ -136,6 +152,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         options.listen_url,
         "lockstep" if lockstep else f"real time x{options.speed:g}",
     )
+    if options.busy_poll_s > 0.0:
+        log.info("busy polling for %g ms after each step is sent", options.busy_poll_s * 1000.0)
     result = autopilot.run()
     summary = {
         k: result[k] for k in ("scenario", "collision", "min_separation_m", "failsafe_events")

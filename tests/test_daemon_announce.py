@@ -14,7 +14,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import load_mission
 from mavio import MavEndpoint
-from rta.loopback import daemon_command, free_udp_port, write_mission
+from rta.loopback import daemon_command
+from tests.support.procs import daemon_config
 
 pytestmark = pytest.mark.loopback
 
@@ -34,10 +35,7 @@ def _daemon_heartbeats(endpoint: MavEndpoint, seconds: float) -> int:
 
 
 def test_heartbeats_are_frequent_until_the_autopilot_is_heard_then_once_a_second(tmp_path):
-    mission = load_mission(CONFIG)
-    port = free_udp_port()
-    link = mission.mavlink.model_copy(update={"rta_url": f"udpout:127.0.0.1:{port}"})
-    config = write_mission(mission.model_copy(update={"mavlink": link}), tmp_path / "m.yaml")
+    config, port = daemon_config(load_mission(CONFIG), tmp_path / "m.yaml")
     autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)  # plays the autopilot
     daemon = subprocess.Popen(
         daemon_command(config, tmp_path / "logs"),
@@ -72,10 +70,7 @@ def test_heartbeats_are_frequent_until_the_autopilot_is_heard_then_once_a_second
 def test_a_daemon_that_never_hears_its_autopilot_says_so(tmp_path):
     """Heartbeats from system 7 only (the mission says 1): after 3 s the daemon warns,
     naming the ids it listens for and how many messages came from other senders."""
-    mission = load_mission(CONFIG)
-    port = free_udp_port()
-    link = mission.mavlink.model_copy(update={"rta_url": f"udpout:127.0.0.1:{port}"})
-    config = write_mission(mission.model_copy(update={"mavlink": link}), tmp_path / "m.yaml")
+    config, port = daemon_config(load_mission(CONFIG), tmp_path / "m.yaml")
     stranger = MavEndpoint(f"udpin:127.0.0.1:{port}", 7, 1)
     log_path = tmp_path / "daemon.log"
     with log_path.open("w") as log_file:

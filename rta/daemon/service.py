@@ -23,6 +23,11 @@ JSON line (:mod:`rta.daemon.logs`). Both are buffered; every pass of the loop
 flushes whichever has had records waiting for half a second, and stopping closes
 them, so a stop by signal loses nothing and a killed daemon at most the last 0.5 s.
 
+Busy polling (``busy_poll_s``, off by default): after input, the daemon reads without
+blocking for that long before it waits in the kernel again (:mod:`mavio.busypoll`).
+For a lockstep simulation, whose next message comes within a millisecond, and for a
+companion computer with a CPU to spare; ``rta loopback`` turns it on in lockstep.
+
 On stopping, the daemon logs its counters, with its answer time as gauges
 (``answer_us_median``, ``answer_us_p99``, ``answer_us_max``: from its poll seeing
 input to the command written, :mod:`rta.daemon.timing`).
@@ -53,6 +58,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.errors import ConfigError
 from fixedwing.mission import Mission
 from mavio import MavEndpoint, TlogWriter
+from mavio.busypoll import BusyWindow
 from rta.daemon.core import RTACore
 from rta.daemon.logs import InterventionLog
 from rta.daemon.timing import AnswerTimes
@@ -98,12 +104,16 @@ class DaemonOptions:
     upstream_url : str or None
         Inline mode: the offboard controller's link; None: answer the autopilot's
         ATTITUDE_TARGET.
+    busy_poll_s : float
+        After input, read without blocking for this long (s) before waiting again
+        (:mod:`mavio.busypoll`); 0 always waits in the kernel.
     """
 
     autopilot_url: str
     log_dir: Path | None = None
     signing_key: bytes | None = None
     upstream_url: str | None = None
+    busy_poll_s: float = 0.0
 
 
 class RTADaemon:
@@ -185,27 +195,38 @@ class RTADaemon:
         )
         if self.upstream is not None:
             log.info("inline: filtering SET_ATTITUDE_TARGET from %s", self.options.upstream_url)
+        if self.options.busy_poll_s > 0.0:
+            log.info("busy polling for %g ms after input", self.options.busy_poll_s * 1000.0)
+        busy = BusyWindow(self.options.busy_poll_s)
         try:
             while not self._stop:
                 self._periodic()
+                timeout = busy.timeout(_POLL_S)
                 if self.upstream is None:
-                    for msg in self.link.poll(_POLL_S):
+                    messages = self.link.poll(timeout)
+                    for msg in messages:
                         self._receive(msg)
+                    heard = bool(messages)
                 else:
-                    self._poll_both(self.upstream)
+                    heard = self._poll_both(self.upstream, timeout)
+                if heard:
+                    busy.open()
         finally:
             self.close()
 
-    def _poll_both(self, upstream: MavEndpoint) -> None:
-        """Wait up to the poll period for either link, then read both."""
+    def _poll_both(self, upstream: MavEndpoint, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for either link, then read both; True if anything came."""
         try:
-            select.select([self.link.fileno(), upstream.fileno()], [], [], _POLL_S)
+            select.select([self.link.fileno(), upstream.fileno()], [], [], timeout_s)
         except (OSError, ValueError):
-            time.sleep(_POLL_S)  # each endpoint's own poll counts the failure
-        for msg in self.link.poll(0.0):
+            time.sleep(timeout_s)  # each endpoint's own poll counts the failure
+        messages = self.link.poll(0.0)
+        for msg in messages:
             self._receive(msg)
-        for msg in upstream.poll(0.0):
+        upstream_messages = upstream.poll(0.0)
+        for msg in upstream_messages:
             self._receive_upstream(msg, upstream)
+        return bool(messages or upstream_messages)
 
     def close(self) -> None:
         """Close the links and the logs."""

@@ -714,8 +714,10 @@ def _loopback_findings(doc: dict) -> list[dict]:
                 "datagram per step (several frames per datagram are legal and "
                 "`scan_datagram` reads them): about 5 % faster in docs/optimisation.md's "
                 "sixth round, not adopted because the fault relay of the tests drops, delays "
-                "and thins datagrams one message each. The wake-ups themselves stay; only "
-                "busy-polling (a core per process) would remove them.",
+                "and thins datagrams one message each. What the wake-ups cost is mostly "
+                "the cold CPU they wake: in lockstep both processes now busy-poll for a "
+                "moment after each message on a machine with two CPUs (`mavio.busypoll`, "
+                "2026-12-18), which keeps it warm.",
                 aside=True,
             )
     _fix(

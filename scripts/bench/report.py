@@ -535,7 +535,26 @@ def _sim(d: dict) -> str:
             "",
             f"Loopback without the start-up (flight minus the 1 s flight): "
             f"{_n(net, 1)}× real time. Loopback result: {lb.get('result')}.",
+            "",
+            _loopback_cpu(lb, d["flight_s"]),
         ]
+    )
+
+
+def _loopback_cpu(lb: dict, flight_s: float) -> str:
+    """What the lockstep loopback flight cost in CPU, and whether it busy-polled."""
+    if "median_cpu_s" not in lb:
+        return "CPU time of the two processes: not recorded by this run."
+    window = lb.get("busy_poll_s") or 0.0
+    cores = lb["median_cpu_s"] / lb["flight"]["median_wall_s"]
+    poll = (
+        f"both busy-polling for {window * 1000:g} ms after each message (`mavio.busypoll`)"
+        if window
+        else "neither busy-polling (fewer than two CPUs)"
+    )
+    return (
+        f"The {flight_s:g} s loopback flight used {_n(lb['median_cpu_s'], 2)} s of CPU in its two "
+        f"processes (median; {cores:.2f} CPUs on average over its wall time), {poll}."
     )
 
 

@@ -11,11 +11,13 @@ repeated:
   interpreter start and imports);
 - lockstep loopback, :func:`rta.loopback.run_loopback` (two processes over UDP,
   including their start-up), and, to separate that start-up out, the same with a
-  1 s flight.
+  1 s flight. Both processes busy-poll in lockstep on a machine with two CPUs or more
+  (:mod:`mavio.busypoll`), so the CPU time they used is recorded beside the wall time.
 
 Every way runs once per round, so that the machine's noise is spread over all of them.
 """
 
+import resource
 import statistics
 import subprocess
 import sys
@@ -24,6 +26,7 @@ import time
 from pathlib import Path
 
 from bench.scenario import bench_mission
+from mavio.busypoll import lockstep_window_s
 from rta.loopback import run_loopback, write_mission
 from rta.sim.closed_loop import simulate
 
@@ -36,6 +39,12 @@ def _timed(call) -> float:
     start = time.perf_counter()
     call()
     return time.perf_counter() - start
+
+
+def _children_cpu_s() -> float:
+    """User and system CPU time of this process's finished children so far (s)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def _summary(walls: list[float], flight_s: float) -> dict:
@@ -57,6 +66,7 @@ def measure_sim(duration_s: float, repeats: int, loopback_repeats: int) -> dict:
     simulate(bench_mission("c3bf", duration_s=1.0))  # imports and first-call caches
     cli: dict[str, list[float]] = {f: [] for f in ("none", "c3bf")}
     loopback: dict[str, list[float]] = {"flight": [], "1 s flight (start-up)": []}
+    loopback_cpu: dict[str, list[float]] = {"flight": [], "1 s flight (start-up)": []}
     results = {}
     short = bench_mission("c3bf", duration_s=1.0)
     with tempfile.TemporaryDirectory(prefix="rta-bench-sim-") as tmp_name:
@@ -89,9 +99,11 @@ def measure_sim(duration_s: float, repeats: int, loopback_repeats: int) -> dict:
                 ):
                     work = tmp / f"loopback-{i}-{'short' if mission is short else 'flight'}"
                     work.mkdir()
+                    cpu = _children_cpu_s()
                     start = time.perf_counter()
                     run = run_loopback(mission, work)
                     loopback[name].append(time.perf_counter() - start)
+                    loopback_cpu[name].append(_children_cpu_s() - cpu)
                     results[name] = {
                         k: run.result.get(k)
                         for k in ("rta_missed_steps", "failsafe_events", "setpoints_accepted")
@@ -105,6 +117,9 @@ def measure_sim(duration_s: float, repeats: int, loopback_repeats: int) -> dict:
             "flight": _summary(loopback["flight"], duration_s),
             "startup": _summary(loopback["1 s flight (start-up)"], 1.0),
             "result": results.get("flight"),
+            "busy_poll_s": lockstep_window_s(),
+            "cpu_s": loopback_cpu["flight"],
+            "median_cpu_s": statistics.median(loopback_cpu["flight"]),
         },
     }
     start_s = out["loopback"]["startup"]["median_wall_s"]

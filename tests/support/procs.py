@@ -21,13 +21,14 @@ import yaml
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import Mission
-from rta.loopback import autopilot_command, daemon_command, free_udp_port
+from rta.loopback import autopilot_command, daemon_command, free_udp_port, write_mission
 
 __all__ = [
     "DaemonStats",
     "LoopbackPair",
     "Proc",
     "check_setpoints",
+    "daemon_config",
     "daemon_stats",
     "read_tlog",
     "rss_kb",
@@ -54,6 +55,16 @@ def write_mission_file(mission: Mission, path: Path, signing_key_file: str | Non
     data["mavlink"]["signing_key_file"] = signing_key_file
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return path
+
+
+def daemon_config(mission: Mission, path: Path) -> tuple[Path, int]:
+    """Write ``mission`` to ``path`` with the daemon's link on a free port; (file, port).
+
+    The test plays the autopilot on ``udpin:127.0.0.1:PORT``.
+    """
+    port = free_udp_port()
+    link = mission.mavlink.model_copy(update={"rta_url": f"udpout:127.0.0.1:{port}"})
+    return write_mission(mission.model_copy(update={"mavlink": link}), path), port
 
 
 def rss_kb(pid: int) -> int:
