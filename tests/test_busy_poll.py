@@ -18,7 +18,7 @@ from fixedwing.mission import load_mission
 from mavio import MavEndpoint
 from mavio.busypoll import BusyWindow, check_busy_poll, lockstep_window_s
 from rta.cli import main as rta_main
-from rta.loopback import daemon_command, run_loopback
+from rta.loopback import daemon_command, free_udp_port, run_loopback
 from sim_autopilot.cli import main as autopilot_main
 from tests.support.procs import daemon_config, with_sim
 
@@ -96,12 +96,16 @@ def _heartbeats_for(autopilot: MavEndpoint, seconds: float, period_s: float) -> 
 
 
 @pytest.mark.loopback
-def test_the_daemon_polls_without_blocking_only_while_input_keeps_coming(tmp_path):
+@pytest.mark.parametrize("inline", [False, True], ids=["autopilot link", "inline"])
+def test_the_daemon_polls_without_blocking_only_while_input_keeps_coming(tmp_path, inline):
     config, port = daemon_config(load_mission(CONFIG), tmp_path / "m.yaml")
     autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
+    argv = daemon_command(config, tmp_path / "logs", 0.05)
+    if inline:  # both links polled at once (nothing comes from the controller's)
+        argv += ["--upstream", f"udpin:127.0.0.1:{free_udp_port()}"]
     log_path = tmp_path / "daemon.log"
     with log_path.open("w") as log_file:
-        daemon = subprocess.Popen(daemon_command(config, tmp_path / "logs", 0.05), stderr=log_file)
+        daemon = subprocess.Popen(argv, stderr=log_file)
     try:
         deadline = time.monotonic() + START_S
         while not autopilot.peers and time.monotonic() < deadline:
