@@ -35,6 +35,8 @@ from fixedwing.plausible import (
     ADSB_ALTITUDE_RANGE_M,
     ADSB_MAX_HORIZONTAL_MPS,
     ADSB_MAX_VERTICAL_MPS,
+    MAX_LENGTH_M,
+    MAX_NED_COORDINATE_M,
     ORIGIN_MAX_ABS_ALTITUDE_M,
 )
 from fixedwing.thrust import ThrustMap
@@ -103,6 +105,17 @@ Positive = Annotated[float, BeforeValidator(_number), Field(gt=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0)]
 Vector3 = tuple[Number, Number, Number]
 Vector2 = tuple[Number, Number]
+#: A coordinate of a position in the mission's NED frame (m): the frame is local, and a
+#: position beyond it would not fit the MAVLink fields that carry it.
+Coordinate = Annotated[
+    float, BeforeValidator(_number), Field(ge=-MAX_NED_COORDINATE_M, le=MAX_NED_COORDINATE_M)
+]
+Position3 = tuple[Coordinate, Coordinate, Coordinate]
+Position2 = tuple[Coordinate, Coordinate]
+#: A size (radius, margin; m): positive, and at most 100 km.
+Length = Annotated[float, BeforeValidator(_number), Field(gt=0, le=MAX_LENGTH_M)]
+#: A time constant of the filter (look-ahead, horizon; s): positive, at most an hour.
+Lookahead = Annotated[float, BeforeValidator(_number), Field(gt=0, le=3600.0)]
 Interval = Annotated[tuple[Number, Number], AfterValidator(_increasing)]
 
 
@@ -134,8 +147,8 @@ class Sim(_Section):
     """Mock-autopilot settings: physics step, duration, message rates, lockstep."""
 
     dt_s: Annotated[Positive, Field(le=1.0)] = Field(0.01, description="physics (RK4) step")
-    duration_s: Positive = Field(
-        50.0, description="length of the flight (at least one setpoint period)"
+    duration_s: Annotated[Positive, Field(le=86_400.0)] = Field(
+        50.0, description="length of the flight (at least one setpoint period, at most a day)"
     )
     telemetry_hz: Positive = Field(
         50.0,
@@ -178,7 +191,7 @@ class Sim(_Section):
 class InitialState(_Section):
     """Own aircraft at t = 0."""
 
-    position_ned_m: Vector3 = Field(description="position in the NED frame")
+    position_ned_m: Position3 = Field(description="position in the NED frame")
     roll_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = Field(
         0.0, description="roll angle"
     )
@@ -252,7 +265,9 @@ class Vehicle(_Section):
     """The own aircraft."""
 
     initial: InitialState = Field(description="state at t = 0")
-    radius_m: NonNegative = Field(10.0, description="radius of the sphere around the aircraft")
+    radius_m: Annotated[NonNegative, Field(le=MAX_LENGTH_M)] = Field(
+        10.0, description="radius of the sphere around the aircraft"
+    )
     limits: Limits = Field(Limits(), description="actuator limits and flight envelope")
     thrust: Thrust = Field(Thrust(), description="thrust map")
 
@@ -275,7 +290,7 @@ class MissionPlan(_Section):
     """The desired path: waypoints flown at a constant speed."""
 
     speed_mps: Positive = Field(description="speed of the reference along the path")
-    waypoints_ned_m: Annotated[list[Vector3], Field(min_length=2)] = Field(
+    waypoints_ned_m: Annotated[list[Position3], Field(min_length=2)] = Field(
         description="at least two NED points; past the last one the path goes straight on"
     )
 
@@ -289,33 +304,34 @@ class TrafficAircraft(_Section):
     callsign: Annotated[str, Field(max_length=8, pattern=r"^[A-Za-z0-9 ]*$")] = Field(
         "", description="up to 8 letters, digits or spaces; default derived from the address"
     )
-    position_ned_m: Vector3 = Field(
-        description="position at t = 0; origin.alt_m - down must stay within [-1,000, 50,000] "
-        "m for the whole flight (what an ADS-B report may say)"
+    position_ned_m: Position3 = Field(
+        description="position at t = 0; its altitude above mean sea level (geodetic, as the "
+        "RTA reads it from the report) must stay within [-1,000, 50,000] m for the whole "
+        "flight (what an ADS-B report may say)"
     )
     velocity_ned_mps: Vector3 = Field(
         (0.0, 0.0, 0.0),
         description="constant velocity; ground speed up to 600 m/s, vertical speed up to 150 "
         "m/s (what an ADS-B report may say)",
     )
-    radius_m: Positive = Field(60.0, description="true size, for the autopilot's collision check")
+    radius_m: Length = Field(60.0, description="true size, for the autopilot's collision check")
 
 
 class SphereObstacle(_Section):
     """A static sphere known from the map."""
 
     kind: Literal["sphere"] = Field(description="sphere")
-    center_ned_m: Vector3 = Field(description="centre in the NED frame")
-    radius_m: Positive = Field(description="radius")
+    center_ned_m: Position3 = Field(description="centre in the NED frame")
+    radius_m: Length = Field(description="radius")
 
 
 class CylinderObstacle(_Section):
     """A static vertical cylinder (tower, pillar) from the ground up to ``top_m``."""
 
     kind: Literal["cylinder"] = Field(description="cylinder")
-    center_ne_m: Vector2 = Field(description="axis position, north and east")
-    radius_m: Positive = Field(description="radius")
-    top_m: Number = Field(description="height of the top, metres above the origin")
+    center_ne_m: Position2 = Field(description="axis position, north and east")
+    radius_m: Length = Field(description="radius")
+    top_m: Coordinate = Field(description="height of the top, metres above the origin")
 
 
 Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
@@ -327,19 +343,25 @@ class RTA(_Section):
     filter: Literal[FILTER_NAMES] = Field(
         "c3bf", description="none | c3bf | c3bf-backstep | c3bf-backstep-nominal | molnar"
     )
-    gamma: Positive = Field(1.0, description="class-K gain, alpha(h) = gamma h (1/s)")
+    gamma: Annotated[Positive, Field(le=1000.0)] = Field(
+        1.0, description="class-K gain, alpha(h) = gamma h (1/s)"
+    )
     lambda_: Positive = Field(
         1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
     )
-    margin_m: NonNegative = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
-    traffic_radius_m: NonNegative = Field(60.0, description="radius assumed for ADS-B traffic")
+    margin_m: Annotated[NonNegative, Field(le=MAX_LENGTH_M)] = Field(
+        30.0, description="d_s: r = r_obs + r_uav + d_s"
+    )
+    traffic_radius_m: Annotated[NonNegative, Field(le=MAX_LENGTH_M)] = Field(
+        60.0, description="radius assumed for ADS-B traffic"
+    )
     weights: tuple[Positive, Positive, Positive] = Field(
         (1.0, 1.0, 1.0), description="diagonal of W, on (A_T, P, Q)"
     )
-    slack_weight: Positive = Field(
+    slack_weight: Annotated[float, BeforeValidator(_number), Field(ge=1.0e-3, le=1.0e12)] = Field(
         1.0e6, description="rho, weight of the squared slack of each barrier row"
     )
-    horizon_s: Positive = Field(
+    horizon_s: Lookahead = Field(
         60.0, description="an object enters the QP when it could be reached this soon"
     )
     stale_after_s: Positive = Field(
@@ -350,9 +372,9 @@ class RTA(_Section):
     track_timeout_s: Positive = Field(
         5.0, description="drop an ADS-B track not heard for this long"
     )
-    molnar_lookahead_s: Positive = Field(10.0, description="T of the Molnar et al. barrier")
+    molnar_lookahead_s: Lookahead = Field(10.0, description="T of the Molnar et al. barrier")
     molnar_mu: Positive = Field(1.0e-3, description="backstepping scale mu_e of Molnar")
-    altitude_lookahead_s: Positive = Field(
+    altitude_lookahead_s: Lookahead = Field(
         10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
     )
     max_tracks: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=100_000)] = Field(
@@ -381,6 +403,7 @@ class Mavlink(_Section):
     )
     signing_key_file: str | None = Field(
         None,
+        min_length=1,
         description="32-byte MAVLink 2 signing key, mode 0600 (relative to the mission file); "
         "null: signing off",
     )
@@ -390,7 +413,8 @@ class Mission(_Section):
     """A whole mission file."""
 
     name: Annotated[str, Field(min_length=1)] = Field(
-        description="scenario name (default: the file name)"
+        description="scenario name (default: the file name)",
+        json_schema_extra={"default_text": "the file name"},  # set by parse_mission
     )
     origin: Origin = Field(description="geodetic origin of the NED frame")
     sim: Sim = Field(Sim(), description="mock autopilot: steps, rates, lockstep")
@@ -462,6 +486,10 @@ def load_mission(path: str | Path) -> Mission:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    except RecursionError as exc:
+        raise ConfigError(f"{path}: not a mission file: nested too deeply") from exc
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise ConfigError(f"{path}: not a mission file: {exc}") from exc
     return parse_mission(data, source=path)
 
 
@@ -576,6 +604,26 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                 f"found {m.sim.duration_s}",
             )
         )
+    period_s = m.sim.control_period_s
+    if not m.rta.stale_after_s > period_s:
+        problems.append(
+            (
+                "rta.stale_after_s",
+                f"expected more than the setpoint period 1 / sim.telemetry_hz = {period_s:g} s "
+                "(the vehicle's clock and state move once a period: the RTA would hold "
+                f"between any two), found {m.rta.stale_after_s:g}",
+            )
+        )
+    adsb_period_s = m.sim.adsb_period_steps * period_s
+    if m.traffic and not m.rta.track_timeout_s > adsb_period_s:
+        problems.append(
+            (
+                "rta.track_timeout_s",
+                f"expected more than the simulated ADS-B period ({adsb_period_s:g} s, from "
+                "sim.adsb_hz): every track would expire before its next report, found "
+                f"{m.rta.track_timeout_s:g}",
+            )
+        )
     if m.sim.adsb_hz > m.sim.telemetry_hz:
         problems.append(
             (
@@ -616,12 +664,37 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
     return problems
 
 
+def _traffic_altitudes_m(m: Mission, aircraft: TrafficAircraft) -> tuple[float, float, float]:
+    """Geodetic altitudes (m) of ``aircraft`` at t = 0, at the end, and the lowest between.
+
+    A straight line in the NED tangent plane rises above the Earth as it goes out:
+    altitude ~ origin.alt_m - down + horizontal distance^2 / (2 R). That is convex in
+    time, so the highest point is at an end, and the lowest at an end or where its
+    derivative is 0; each is converted exactly, as the RTA converts the report.
+    """
+    origin = m.origin.geodetic()
+    p0 = np.asarray(aircraft.position_ned_m, dtype=float)
+    v = np.asarray(aircraft.velocity_ned_mps, dtype=float)
+    duration = m.sim.duration_s
+    horizontal_sq = float(v[0] ** 2 + v[1] ** 2)
+    lowest_t = 0.0
+    if horizontal_sq > 0.0:
+        radius = 6_371_000.0
+        lowest_t = (radius * v[2] - float(p0[0] * v[0] + p0[1] * v[1])) / horizontal_sq
+        lowest_t = min(max(lowest_t, 0.0), duration)
+
+    def altitude(t_s: float) -> float:
+        return origin.to_geodetic(p0 + t_s * v)[2]
+
+    start, end = altitude(0.0), altitude(duration)
+    return start, end, min(start, end, altitude(lowest_t))
+
+
 def _traffic_problems(m: Mission) -> list[tuple[str, str]]:
     """Traffic whose ADS-B reports the RTA would refuse as implausible, over the flight.
 
-    Speeds must be within what a report may say; the altitude (origin altitude minus
-    down, flat-Earth) must be, at t = 0 and at the end of the flight (it is linear in
-    between).
+    Speeds must be within what a report may say, and so must the altitude above mean
+    sea level for the whole flight (:func:`_traffic_altitudes_m`).
     """
     problems: list[tuple[str, str]] = []
     low, high = ADSB_ALTITUDE_RANGE_M
@@ -637,15 +710,15 @@ def _traffic_problems(m: Mission) -> list[tuple[str, str]]:
                     f"beyond them is refused by the RTA), found {ground_speed:g} and {abs(vd):g}",
                 )
             )
-        down = aircraft.position_ned_m[2]
-        ends = (m.origin.alt_m - down, m.origin.alt_m - (down + vd * m.sim.duration_s))
-        if not all(low <= altitude <= high for altitude in ends):
+        start, end, lowest = _traffic_altitudes_m(m, aircraft)
+        if not (low <= lowest and max(start, end) <= high):
             problems.append(
                 (
                     f"traffic[{i}].position_ned_m",
                     f"expected an altitude within [{low:g}, {high:g}] m above mean sea level "
                     f"for the whole flight (an ADS-B report beyond it is refused by the RTA), "
-                    f"found {ends[0]:g} m at t = 0 and {ends[1]:g} m at the end",
+                    f"found {start:.6g} m at t = 0, {end:.6g} m at the end and {lowest:.6g} m "
+                    "at the lowest",
                 )
             )
     return problems

@@ -7,6 +7,8 @@ about, and a result would report its collision as the filter's.
 """
 
 __all__ = [
+    "MAX_LENGTH_M",
+    "MAX_NED_COORDINATE_M",
     "ADSB_MAX_HORIZONTAL_MPS",
     "ADSB_MAX_VERTICAL_MPS",
     "ADSB_ALTITUDE_RANGE_M",
@@ -21,3 +23,9 @@ ADSB_MAX_VERTICAL_MPS = 150.0
 ADSB_ALTITUDE_RANGE_M = (-1000.0, 50_000.0)
 #: Largest |altitude| of a NED origin (GPS_GLOBAL_ORIGIN, HOME_POSITION; m).
 ORIGIN_MAX_ABS_ALTITUDE_M = 20_000.0
+#: Largest |north|, |east| or |down| of a position written in a mission file (m). The
+#: NED frame of a mission is a local tangent plane; 1,000 km out it is 78 km above the
+#: Earth, and far beyond, GLOBAL_POSITION_INT's altitude (mm, int32) cannot carry it.
+MAX_NED_COORDINATE_M = 1.0e6
+#: Largest radius or margin in a mission file (m).
+MAX_LENGTH_M = 1.0e5

@@ -9,6 +9,7 @@ import gc
 import json
 import logging
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,9 +34,12 @@ def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse a ``--result`` or ``--plot`` that cannot be written, before anything flies."""
     from sim_autopilot.metrics import check_output_path
 
-    for option, path in (("--result", args.result), ("--plot", args.plot)):
-        if path:
-            check_output_path(path, option)
+    if args.result:
+        check_output_path(args.result, "--result")
+    if args.plot:
+        from rta.plot import check_plot_path
+
+        check_plot_path(args.plot, "--plot")
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -70,8 +74,9 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     mission = _mission(args)
-    autopilot_url = args.autopilot or mission.mavlink.rta_url
-    check_url(autopilot_url, "--autopilot" if args.autopilot else f"{args.config}: mavlink.rta_url")
+    given = args.autopilot is not None  # an empty --autopilot is a bad URL, not the default
+    autopilot_url = args.autopilot if given else mission.mavlink.rta_url
+    check_url(autopilot_url, "--autopilot" if given else f"{args.config}: mavlink.rta_url")
     if args.upstream is not None:
         check_url(args.upstream, "--upstream")
     daemon = RTADaemon(
@@ -99,6 +104,8 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     from sim_autopilot.cli import signing_key_for
 
     _check_outputs(args)
+    if args.log_dir:
+        _check_log_dir(Path(args.log_dir))
     mission = _mission(args)
     signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
     result = loopback_command(
@@ -112,6 +119,16 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     json.dump(result, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
+
+
+def _check_log_dir(log_dir: Path) -> None:
+    """Make ``rta loopback --log-dir``, or refuse it (exit 2) if no logs could go there."""
+    try:
+        log_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--log-dir {log_dir}: cannot make the folder: {exc.strerror}") from exc
+    if not os.access(log_dir, os.W_OK | os.X_OK):
+        raise ConfigError(f"--log-dir {log_dir}: cannot write in this folder")
 
 
 def _loopback_lockstep(args: argparse.Namespace, mission: Mission) -> bool:

@@ -22,15 +22,37 @@ from pathlib import Path
 import numpy as np
 
 from fixedwing import dubins
+from fixedwing.errors import ConfigError
 from fixedwing.mission import CylinderObstacle, Mission
 from fixedwing.path import WaypointPath
 from rta.barriers.c3bf import cone_value
+from sim_autopilot.metrics import check_output_path
 from sim_autopilot.world import World
 
 __all__ = ["ObjectTrace", "barrier_traces", "plot_flight"]
 
 _INTERVENTION_TOL = 1e-6
 _MATPLOTLIB_MISSING = "plotting needs matplotlib: pip install 'c3bf-rta[plot]'"
+
+
+def check_plot_path(path: str | Path, option: str = "--plot") -> None:
+    """Raise :class:`ConfigError` before a flight if its figure could not be written to ``path``.
+
+    The folder must be writable (:func:`sim_autopilot.metrics.check_output_path`),
+    matplotlib installed, and the file type one it writes (by the suffix; none: PNG).
+    """
+    check_output_path(path, option)
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError as exc:
+        raise ConfigError(f"{option} {path}: {_MATPLOTLIB_MISSING}") from exc
+    suffix = Path(path).suffix.lstrip(".").lower()
+    supported = FigureCanvasBase.get_supported_filetypes()
+    if suffix and suffix not in supported:
+        raise ConfigError(
+            f"{option} {path}: matplotlib cannot write .{suffix} files; "
+            f"use one of {', '.join('.' + s for s in sorted(supported))}"
+        )
 
 
 @dataclass(frozen=True)

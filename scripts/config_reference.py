@@ -87,6 +87,9 @@ def _constraints(info: Any) -> str:
 
 
 def _default(info: Any) -> str:
+    extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+    if "default_text" in extra:  # a default that is not a constant
+        return str(extra["default_text"])
     if info.default is PydanticUndefined:
         return "*required*"
     value = info.default

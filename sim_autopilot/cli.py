@@ -30,14 +30,22 @@ DEFAULT_LOCKSTEP_WAIT_S = 30.0
 
 
 def signing_key_for(mission: Mission) -> bytes | None:
-    """The mission's signing key; a relative path is taken from the mission file's folder."""
+    """The mission's signing key; a relative path is taken from the mission file's folder.
+
+    A key that cannot be used raises :class:`SigningError` naming the mission file and
+    its key ``mavlink.signing_key_file`` as well as the key file.
+    """
     name = mission.mavlink.signing_key_file
     if name is None:
         return None
     path = Path(name)
     if not path.is_absolute() and mission.source is not None:
         path = mission.source.parent / path
-    return load_signing_key(path)
+    try:
+        return load_signing_key(path)
+    except SigningError as exc:
+        source = f"{mission.source}: " if mission.source is not None else ""
+        raise SigningError(f"{source}mavlink.signing_key_file: {exc}") from exc
 
 
 def check_url(url: str, source: str) -> None:
@@ -115,10 +123,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         for option, path in (("--result", args.result), ("--trace", args.trace)):
             if path:
                 check_output_path(path, option)
-        listen_url = args.listen or mission.mavlink.autopilot_url
-        check_url(
-            listen_url, "--listen" if args.listen else f"{args.config}: mavlink.autopilot_url"
-        )
+        given = args.listen is not None  # an empty --listen is a bad URL, not the default
+        listen_url = args.listen if given else mission.mavlink.autopilot_url
+        check_url(listen_url, "--listen" if given else f"{args.config}: mavlink.autopilot_url")
         options = AutopilotOptions(
             listen_url=listen_url,
             lockstep=lockstep,

@@ -8,6 +8,7 @@ so ``clearance = separation - (r_obs + r_uav)`` holds for every object.
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -116,14 +117,29 @@ def check_output_path(path: str | Path, option: str) -> None:
     """Raise :class:`ConfigError` if no file can be written at ``path`` (given as ``option``).
 
     Checked before the flight, so that a run does not fly to the end to find it cannot
-    write what it was asked for. Missing folders are fine (they are made).
+    write what it was asked for. Missing folders are fine (they are made) if the folder
+    they go in is writable; in an existing folder, the file that :func:`write_result`
+    writes first (``P.tmp``) is created and removed again.
     """
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{option} {path}: is a directory, expected a file name")
-    existing = next((folder for folder in path.parents if folder.exists()), None)
-    if existing is not None and not existing.is_dir():
+    existing = next((folder for folder in path.parents if folder.exists()), Path("."))
+    if not existing.is_dir():
         raise ConfigError(f"{option} {path}: {existing} is a file, not a folder")
+    if existing != path.parent:
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise ConfigError(f"{option} {path}: cannot make folders in {existing}")
+        return
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    existed = tmp.exists()
+    try:
+        with tmp.open("a"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{option} {path}: cannot write there: {exc.strerror or exc}") from exc
+    if not existed:
+        tmp.unlink(missing_ok=True)
 
 
 def write_result(result: dict, path: str | Path) -> None:

@@ -42,6 +42,7 @@ ADSB_FLAGS = (
 MODE_OWN = 0
 MODE_OFFBOARD = 1
 _INT16 = 32767
+_INT32 = 2**31 - 1
 
 
 def quaternion_from_euler(phi: float, theta: float, psi: float) -> list[float]:
@@ -78,6 +79,11 @@ def heading_cdeg(north: float, east: float) -> int:
 
 def _clip_int16(value: float) -> int:
     return int(max(-_INT16, min(_INT16, round(value))))
+
+
+def _clip_int32(value: float) -> int:
+    """An int32 field's value, saturated: an altitude beyond 2,147 km does not fit in mm."""
+    return int(max(-_INT32, min(_INT32, round(value))))
 
 
 def heartbeat(mav: mavlink2.MAVLink, offboard: bool) -> mavlink2.MAVLink_message:
@@ -133,8 +139,8 @@ def state_messages(
                 time_boot_ms,
                 round(lat * 1e7),
                 round(lon * 1e7),
-                round(alt * 1000.0),
-                round(-x[2] * 1000.0),
+                _clip_int32(alt * 1000.0),
+                _clip_int32(-x[2] * 1000.0),
                 _clip_int16(v[0] * 100.0),
                 _clip_int16(v[1] * 100.0),
                 _clip_int16(v[2] * 100.0),

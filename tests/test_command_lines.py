@@ -137,3 +137,64 @@ def test_an_output_path_that_cannot_be_written_is_refused_before_the_flight(
     assert f"--result {path}: " in caplog.text and expected in caplog.text
     half_written = path.with_suffix(path.suffix + ".tmp")  # where write_result writes first
     assert not half_written.exists(), "nothing flown, nothing half-written"
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("name: " + "[" * 5000 + "]" * 5000 + "\n", "not a mission file: nested too deeply"),
+        ("name: x\nmavlink: {system_id: " + "9" * 5000 + "}\n", "not a mission file: Exceeds"),
+    ],
+    ids=["nested-5000-deep", "an-integer-of-5000-digits"],
+)
+def test_yaml_that_breaks_the_parser_is_a_configuration_error(text, message, tmp_path, caplog):
+    config = tmp_path / "odd.yaml"
+    config.write_text(text, encoding="utf-8")
+    assert rta_main(["sim", "--config", str(config)]) == 2
+    assert f"{config}: {message}" in caplog.text
+
+
+def test_a_result_in_a_folder_that_takes_no_files_is_refused_before_the_flight(caplog):
+    path = "/proc/rta-result.json"  # /proc exists, and no file can be made in it
+    assert autopilot_main(["--config", str(SEED), "--result", path]) == 2
+    assert f"--result {path}: cannot write there" in caplog.text
+    caplog.clear()
+    assert rta_main(["sim", "--config", str(SEED), "--result", path]) == 2
+    assert f"--result {path}: cannot write there" in caplog.text
+
+
+def test_a_plot_type_matplotlib_cannot_write_is_refused_before_the_flight(tmp_path, caplog):
+    pytest.importorskip("matplotlib")
+    plot = tmp_path / "flight.xyz"
+    assert rta_main(["sim", "--config", str(SEED), "--plot", str(plot)]) == 2
+    assert f"--plot {plot}: matplotlib cannot write .xyz files; use one of" in caplog.text
+    assert ".png" in caplog.text and not plot.exists()
+
+
+def test_loopback_refuses_a_log_folder_that_is_a_file(tmp_path, caplog):
+    log_dir = tmp_path / "a-file"
+    log_dir.write_text("")
+    assert rta_main(["loopback", "--config", str(SEED), "--log-dir", str(log_dir)]) == 2
+    assert f"--log-dir {log_dir}: cannot make the folder" in caplog.text
+
+
+def test_an_empty_link_option_is_a_bad_url_not_the_default(tmp_path, caplog):
+    argv = ["daemon", "--config", str(SEED), "--log-dir", str(tmp_path), "--autopilot", ""]
+    assert rta_main(argv) == 2
+    assert "--autopilot: invalid MAVLink URL ''" in caplog.text
+    with pytest.raises(SystemExit) as stop:
+        raise SystemExit(autopilot_main(["--config", str(SEED), "--listen", ""]))
+    assert stop.value.code == 2
+    assert "--listen: invalid MAVLink URL ''" in caplog.text
+
+
+def test_a_bad_signing_key_is_reported_with_the_mission_key_that_names_it(tmp_path, caplog):
+    key = tmp_path / "short.key"
+    key.write_bytes(b"x" * 16)
+    key.chmod(0o600)
+    mission = load_mission(SEED)
+    link = mission.mavlink.model_copy(update={"signing_key_file": str(key)})
+    config = write_mission(mission.model_copy(update={"mavlink": link}), tmp_path / "m.yaml")
+    assert rta_main(["daemon", "--config", str(config), "--log-dir", str(tmp_path)]) == 2
+    assert f"{config}: mavlink.signing_key_file: signing key file" in caplog.text
+    assert "holds 16 bytes" in caplog.text

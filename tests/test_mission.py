@@ -593,13 +593,13 @@ IMPOSSIBLE_VALUES = [
         "traffic-below-what-ads-b-may-say",
         put("traffic[0].position_ned_m", [0, 5000, 60000]),
         "traffic[0].position_ned_m",
-        r"expected an altitude within \[-1000, 50000\] m .*, found -59100 m at t = 0",
+        r"expected an altitude within \[-1000, 50000\] m .*, found -5909\d m at t = 0",
     ),
     case(
         "traffic-descending-out-of-ads-b-range",
         put("traffic[0].velocity_ned_mps", [0, -100, 100]),
         "traffic[0].position_ned_m",
-        "found .* m at the end$",
+        "found .* m at the end and -3098.69 m at the lowest$",
     ),
     case(
         "flight-shorter-than-one-setpoint",
@@ -859,6 +859,48 @@ IMPOSSIBLE_VALUES = [
         drop("obstacles[0].kind"),
         "obstacles[0].kind",
         "required key is missing",
+    ),
+    case(
+        "own-start-beyond-the-mission-frame",
+        put("vehicle.initial.position_ned_m", [9e6, 0, -1000]),
+        "vehicle.initial.position_ned_m[0]",
+        r"expected a value <= 1000000.0, found 9000000.0$",
+    ),
+    case(
+        "waypoint-overflowing-a-float",
+        put("mission.waypoints_ned_m", [[0, 0, -1000], [1e300, 0, -1000]]),
+        "mission.waypoints_ned_m[1][0]",
+        r"expected a value <= 1000000.0, found 1e\+300$",
+    ),
+    case(
+        "traffic-out-where-the-earth-curves-away",
+        put("traffic[0].position_ned_m", [9e5, 0, -1000]),
+        "traffic[0].position_ned_m",
+        r"expected an altitude within \[-1000, 50000\] m .*, found 654\d\d m at t = 0",
+    ),
+    case(
+        "stale-after-below-the-setpoint-period",
+        put("rta.stale_after_s", 0.01),
+        "rta.stale_after_s",
+        r"expected more than the setpoint period 1 / sim.telemetry_hz = 0.02 s .*, found 0.01$",
+    ),
+    case(
+        "tracks-expiring-between-reports",
+        put("rta.track_timeout_s", 0.3),
+        "rta.track_timeout_s",
+        r"expected more than the simulated ADS-B period \(0.5 s, from sim.adsb_hz\).*found 0.3$",
+    ),
+    case(
+        "a-flight-longer-than-a-day",
+        put("sim.duration_s", 1e300),
+        "sim.duration_s",
+        r"expected a value <= 86400.0, found 1e\+300$",
+    ),
+    case(
+        "a-gain-that-overflows",
+        put("rta.gamma", 1e300),
+        "rta.gamma",
+        r"expected a value <= 1000.0, found 1e\+300$",
     ),
 ]
 
@@ -1392,7 +1434,8 @@ def _out_of_range(path: str, info) -> list:
             value, detail = _crossing(meta)
             cases.append(case(f"gen-range-{path}-{kind.lower()}", put(path, value), path, detail))
         elif kind == "MinLen":
-            short = reference[: meta.min_length - 1]
+            text = reference if reference is not None else "x" * meta.min_length
+            short = text[: meta.min_length - 1]
             detail = "expected (text of )?at least"
             cases.append(case(f"gen-range-{path}-minlen", put(path, short), path, detail))
         elif kind == "MaxLen":
@@ -1411,9 +1454,8 @@ def _out_of_range(path: str, info) -> list:
                     crossed = list(reference)
                     crossed[i] = value
                     item_path = f"{path}[{i}]"
-                    cases.append(
-                        case(f"gen-range-{item_path}", put(path, crossed), item_path, detail)
-                    )
+                    name = f"gen-range-{item_path}-{type(bound).__name__.lower()}"
+                    cases.append(case(name, put(path, crossed), item_path, detail))
     return cases
 
 

@@ -2,11 +2,14 @@
 
 import math
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.dubins import body_axes_rows
+from fixedwing.geodesy import GeodeticOrigin
 from rta.sim.wire import across_the_wire
+from sim_autopilot import telemetry
 from sim_autopilot.telemetry import euler_on_the_wire
 
 ENCODER = mavlink2.MAVLink(None, 1, 1)
@@ -60,3 +63,14 @@ def test_attitude_angles_go_out_in_range_as_the_same_rotation(angles):
         assert row_g == pytest.approx(row_e, abs=1e-12)
     if angles == (0.1, 0.2, 0.3):
         assert (phi, theta, psi) == angles
+
+
+def test_global_position_saturates_where_its_altitude_no_longer_fits():
+    """Far out on the tangent plane the altitude in mm exceeds int32: saturate, do not crash."""
+    origin = GeodeticOrigin(47.0, 8.0, 500.0)
+    mav = mavlink2.MAVLink(None, 1, 1)
+    x = np.array([9.0e6, 0.0, -1000.0, 0.0, 0.0, 0.0, 25.0])
+    messages = telemetry.state_messages(mav, 0, x, np.zeros(3), 0.5, origin)
+    (position,) = [m for m in messages if m.get_type() == "GLOBAL_POSITION_INT"]
+    assert position.alt == 2**31 - 1 and position.relative_alt == 1_000_000
+    assert len(position.pack(mav)) > 0
