@@ -17,7 +17,10 @@ error puts into the velocity error is cancelled, and ``R`` converges to ``R_d`` 
 rate ``k_R`` (``R_d'`` is neglected; it is small on straight and piecewise-straight
 paths). Like a real autopilot it keeps to its own envelope: the commanded velocity
 ``v_c`` is limited to the speed range and to climb angles within the pitch limit,
-and ``R_d`` to a coordinated turn at the bank limit. Defaults ``K_r = 0.1 I``,
+and ``R_d`` to a coordinated turn at the bank limit. Below the speed range it does not
+brake further (``A_T >= K_v (v_min - V)``), and with the commanded velocity straight
+behind, where ``M^-1`` gives no side to turn to, it turns right: tracking alone would
+brake the aircraft through the stall to a negative airspeed. Defaults ``K_r = 0.1 I``,
 ``K_v = 0.6 I`` (1/s), ``mu = 1e-4``, ``k_R = 2`` (1/s).
 """
 
@@ -109,9 +112,16 @@ class VelocityTracker:
         forward, right, down = axes
         V_div = max(V, dubins.MIN_SPEED_MPS)
         A_T = _dot(forward, a_d)
+        slowest = self.speed_range_mps[0]
+        if V < slowest:  # a desired velocity behind asks to brake: never below the envelope
+            A_T = max(A_T, K_v * (slowest - V))
         Q = -_dot(down, a_d) / V_div
         r_max = dubins.GRAVITY_MPS2 * math.sin(self.bank_max_rad) * abs(ct) / V_div
-        R_d = min(max(_dot(right, a_d) / V_div, -r_max), r_max)
+        lateral = _dot(right, a_d)
+        if _dot(forward, v_c) < 0.0 and abs(_dot(right, v_c)) <= 1e-6 * math.sqrt(_dot(v_c, v_c)):
+            # the desired velocity straight behind gives no side to turn to: take the right
+            lateral = r_max * V_div
+        R_d = min(max(lateral / V_div, -r_max), r_max)
         R = dubins.coordinated_yaw_rate(x)
         f_R, dR_du = dubins.yaw_rate_dynamics(x)
         numerator = self.k_R * (R_d - R) + self.mu * V_div * _dot(e_v, right) - f_R

@@ -141,3 +141,27 @@ def test_the_nominal_controller_tracks_a_path_with_a_corner():
     deviation = [outcome.flight.path.distance_m(p) for p in trace["x"][:, 0:3]]
     assert max(deviation[:1000]) < 0.5  # straight segment: on the path
     assert deviation[-1] < 10.0 and deviation[-1] < 0.25 * max(deviation)  # converging back
+
+
+@pytest.mark.parametrize("yaw_deg", [270.0, 180.0])
+def test_the_nominal_controller_turns_back_to_a_path_behind_without_stalling(yaw_deg):
+    """Heading away from the path (west, or south of an east-bound path that starts there).
+
+    Straight behind, velocity tracking alone only brakes: the aircraft slowed through the
+    stall to a negative airspeed, and the RTA refused its VFR_HUD (a black-box audit).
+    Now it turns (right, when no side is nearer) and never flies below the envelope."""
+    mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index("uav-static-25")])
+    vehicle = mission.vehicle
+    initial = vehicle.initial.model_copy(update={"yaw_deg": yaw_deg})
+    mission = mission.model_copy(
+        update={
+            "obstacles": [],
+            "vehicle": vehicle.model_copy(update={"initial": initial}),
+        }
+    )
+    outcome = simulate(mission.with_filter("none"))
+    x = outcome.flight.trace()["x"]
+    assert x[:, 6].min() >= vehicle.limits.speed_mps[0]
+    heading_error = math.remainder(x[-1, 5] - math.pi / 2, 2 * math.pi)
+    assert abs(heading_error) < math.radians(10.0)  # back on the east-bound path
+    assert outcome.result["rta_missed_steps"] == 0
