@@ -15,7 +15,7 @@ import pytest
 from fixedwing import dubins
 from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
-from rta.barriers.c3bf import SPEED_EPS_MPS, CollisionCone
+from rta.barriers.c3bf import EXIT_GAIN_PER_S, SPEED_EPS_MPS, CollisionCone
 from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
 from rta.barriers.molnar import MolnarBarrier
 from rta.barriers.obstacles import ObstacleFamily
@@ -311,7 +311,9 @@ def test_rows_at_steep_pitch(pitch_deg):
             assert_row_matches(obstacle_row_at(barrier, obj), x, u, delta=1e-8)
 
 
-def test_inside_the_sphere_the_row_is_the_range_rate_and_flagged():
+def test_inside_the_sphere_the_row_asks_to_open_the_range_and_is_flagged():
+    """``h`` = range rate + k (range - r): negative while the range is held, or opens slower
+    than k times the depth, so the CBF condition asks the filter to leave the sphere."""
     rng = np.random.default_rng(SEED + 61)
     for _ in range(30):
         x = random_aircraft(rng)
@@ -322,7 +324,12 @@ def test_inside_the_sphere_the_row_is_the_range_rate_and_flagged():
         assert row.violated
         p = obj.position_ned_m - x[0:3]
         v = obj.velocity_ned_mps - dubins.velocity_ned(x)
-        assert row.h == pytest.approx(p @ v / np.linalg.norm(p))
+        range_rate = p @ v / np.linalg.norm(p)
+        assert row.h == pytest.approx(range_rate + EXIT_GAIN_PER_S * (50.0 - 100.0))
+    # a wingman 50 m inside, holding the range: the row is violated, not merely held
+    x = np.array([0.0, 0.0, -1000.0, 0.0, 0.0, 0.0, 60.0])
+    wingman = ObjectState("wingman", x[0:3] + [0.0, 50.0, 0.0], dubins.velocity_ned(x), 100.0)
+    assert obstacle_row_at(FAMILIES["c3bf"], wingman)(x, 0.0).h == pytest.approx(-25.0)
 
 
 SINGULAR_STATES = {

@@ -19,6 +19,7 @@ import pytest
 from fixedwing.mission import Mission, load_mission
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
+from tests.support.missions import formation_inside_mission
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
 SINGLE_OBJECT = [p for p in CONFIGS if "tower" not in p.stem and "multi" not in p.stem]
@@ -165,3 +166,19 @@ def test_the_nominal_controller_turns_back_to_a_path_behind_without_stalling(yaw
     heading_error = math.remainder(x[-1, 5] - math.pi / 2, 2 * math.pi)
     assert abs(heading_error) < math.radians(10.0)  # back on the east-bound path
     assert outcome.result["rta_missed_steps"] == 0
+
+
+@pytest.mark.parametrize("filter_name", ["c3bf", "c3bf-backstep", "c3bf-backstep-nominal"])
+def test_an_aircraft_inside_a_collision_sphere_leaves_it(filter_name):
+    """A wingman 10 m abeam holding the range (a black-box audit: no filter acted).
+
+    Inside, the row asks for a range opening at half the depth per second: out of the
+    objects' true spheres (16.5 m) within 6 s, at the filter's radius (30 m) by the end."""
+    outcome = simulate(formation_inside_mission().with_filter(filter_name))
+    trace = outcome.flight.trace()
+    separation = np.linalg.norm(trace["traffic_ned_m"][:, 0, :] - trace["x"][:, 0:3], axis=1)
+    t_s = np.asarray(trace["t_s"])
+    assert separation[0] == pytest.approx(10.0)
+    assert separation[t_s.searchsorted(6.0)] > 16.5
+    assert separation[-1] > 28.0
+    assert outcome.result["intervention_s"] > 5.0

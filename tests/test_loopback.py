@@ -15,7 +15,9 @@ import pytest
 from fixedwing.mission import load_mission
 from rta.cli import main
 from rta.loopback import run_loopback
+from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
+from tests.support.missions import formation_inside_mission
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SEED = sorted(CONFIGS.glob("seed-*-170.yaml"))
@@ -123,3 +125,16 @@ def test_loopback_refuses_a_bad_signing_key_before_starting(tmp_path, caplog):
     config = write_mission(mission, tmp_path / "m.yaml")
     assert main(["loopback", "--config", str(config)]) == 2
     assert "bad.key" in caplog.text and "32" in caplog.text
+
+
+def test_over_udp_an_aircraft_inside_a_collision_sphere_leaves_it(tmp_path):
+    """The wingman case of tests/test_closed_loop.py, flown by the two processes."""
+    mission = formation_inside_mission().with_filter("c3bf-backstep")
+    result = run_loopback(mission, tmp_path).result
+    expected = simulate(mission).result
+    assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
+    assert result["intervention_s"] > 5.0
+    assert result["max_path_deviation_m"] == pytest.approx(
+        expected["max_path_deviation_m"], rel=0.05, abs=0.5
+    )
+    assert result["max_path_deviation_m"] > 10.0  # it moved away from the wingman

@@ -12,8 +12,12 @@ Singular points (DESIGN.md section 4) have defined behaviour:
   so the regularised ``h`` is never larger than the exact one: the regularisation
   only adds margin.
 - ``|p| <= r`` (already inside the collision sphere): the cone is undefined. The row
-  becomes the range rate ``h = p.v / |p|`` (m/s), which asks the filter to stop
-  closing and open the range, and the row is flagged ``violated``.
+  becomes ``h = p.v / |p| + k (|p| - r)`` (m/s; ``k`` = :data:`EXIT_GAIN_PER_S`): the
+  range rate, less ``k`` times the depth inside. It is negative until the range opens
+  at ``k`` times the depth, so the CBF condition asks the filter to open the range and
+  leave the sphere (DESIGN.md section 4: "steer to increase range"), and the row is
+  flagged ``violated``. On the sphere it is the range rate; the bare range rate let an
+  aircraft that holds its range inside (a wingman 10 m abeam) stay there unfiltered.
 - ``p = 0``: the direction to the object is taken as straight down (east in the
   cylinder's horizontal geometry), so the row asks to move away.
 """
@@ -23,9 +27,11 @@ import numpy as np
 from rta.barriers.obstacles import BarrierValue, ObstacleFamily
 from rta.barriers.relative import row_dot, unit_direction
 
-__all__ = ["SPEED_EPS_MPS", "cone_value", "range_rate_value", "CollisionCone"]
+__all__ = ["EXIT_GAIN_PER_S", "SPEED_EPS_MPS", "cone_value", "range_rate_value", "CollisionCone"]
 
 SPEED_EPS_MPS = 0.1
+#: Inside a collision sphere, the opening range rate asked for per metre of depth (1/s).
+EXIT_GAIN_PER_S = 0.5
 
 
 def cone_value(
@@ -47,7 +53,7 @@ def cone_value(
     Returns
     -------
     h : numpy.ndarray, shape (K,)
-        ``p.v + |v|_eps s`` (m^2/s), or the range rate (m/s) where inside.
+        ``p.v + |v|_eps s`` (m^2/s), or :func:`range_rate_value` (m/s) where inside.
     dh_dp, dh_dv : numpy.ndarray, shape (K, k)
         Gradients of ``h`` in ``p`` (per m) and in ``v`` (per m/s).
     inside : numpy.ndarray, shape (K,), bool
@@ -63,18 +69,25 @@ def cone_value(
     dh_dv = p + (s / speed_reg)[:, None] * v
     if inside.any():
         flat = None if horizontal is None else horizontal[inside]
-        h[inside], dh_dp[inside], dh_dv[inside] = range_rate_value(p[inside], v[inside], flat)
+        radius = np.broadcast_to(r, inside.shape)[inside]
+        h[inside], dh_dp[inside], dh_dv[inside] = range_rate_value(
+            p[inside], v[inside], radius, flat
+        )
     return h, dh_dp, dh_dv, inside
 
 
 def range_rate_value(
-    p: np.ndarray, v: np.ndarray, horizontal: np.ndarray | None = None
+    p: np.ndarray, v: np.ndarray, r: np.ndarray, horizontal: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Range rate ``p.v / |p|`` (m/s) per row and its gradients; used once inside an object."""
+    """``p.v / |p| + k (|p| - r)`` (m/s) per row and its gradients; used inside an object.
+
+    ``r`` (K,) are the collision radii (m) and ``k`` is :data:`EXIT_GAIN_PER_S`.
+    """
     unit, distance = unit_direction(p, horizontal)
     rate = row_dot(unit, v)
-    dh_dp = (v - rate[:, None] * unit) / distance[:, None]
-    return rate, dh_dp, unit
+    h = rate + EXIT_GAIN_PER_S * (distance - r)
+    dh_dp = (v - rate[:, None] * unit) / distance[:, None] + EXIT_GAIN_PER_S * unit
+    return h, dh_dp, unit
 
 
 class CollisionCone(ObstacleFamily):

@@ -10,16 +10,18 @@ whole flight.
   (crossing from the south or north, oncoming) spread over the flight, and the rest
   fly parallel to the path 20-80 km to either side: always far away, always
   reported. ``rta.max_tracks`` below the number of tracks keeps the table at its bound.
+- :func:`formation_inside_mission`: the UAV with a wingman inside its collision sphere.
 """
 
 import random
 from pathlib import Path
 
-from fixedwing.mission import Mission, load_mission, parse_mission
+from fixedwing.mission import Mission, TrafficAircraft, load_mission, parse_mission
 
-__all__ = ["SEED_CROSSING", "fuzz_mission", "soak_mission"]
+__all__ = ["SEED_CROSSING", "formation_inside_mission", "fuzz_mission", "soak_mission"]
 
-SEED_CROSSING = Path(__file__).resolve().parents[2] / "configs" / "seed-crossing-170.yaml"
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+SEED_CROSSING = CONFIGS / "seed-crossing-170.yaml"
 _SPEED_MPS = 170.0
 _ALTITUDE_D_M = -999.0
 
@@ -115,3 +117,27 @@ def soak_mission(
         )
     data["traffic"] = traffic
     return parse_mission(data, source="<soak mission>")
+
+
+def formation_inside_mission(abeam_m: float = 10.0, duration_s: float = 20.0) -> Mission:
+    """``uav-static-25`` without its sphere, and a wingman ``abeam_m`` north, same velocity.
+
+    The wingman starts inside the filter's collision sphere (15 + 1.5 + 13.5 = 30 m) and
+    holds the range: only a barrier that asks to open the range moves the aircraft away.
+    """
+    base = load_mission(CONFIGS / "uav-static-25.yaml")
+    wingman = TrafficAircraft(
+        icao=0xC20002,
+        callsign="WINGMAN",
+        position_ned_m=(abeam_m, 0.0, -150.0),
+        velocity_ned_mps=(0.0, 25.0, 0.0),
+        radius_m=15.0,
+    )
+    return base.model_copy(
+        update={
+            "name": "formation-inside",
+            "obstacles": [],
+            "traffic": [wingman],
+            "sim": base.sim.model_copy(update={"duration_s": duration_s}),
+        }
+    )
