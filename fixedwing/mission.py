@@ -515,6 +515,27 @@ def parse_mission(data: Any, source: str | Path = "<mission>") -> Mission:
     return mission
 
 
+#: The rules of :func:`_cross_check` in words, for ``docs/configuration.md``.
+CROSS_CHECKS = (
+    "`vehicle.initial.speed_mps` and `mission.speed_mps` within `vehicle.limits.speed_mps`, "
+    "whose stall speed (the lower end) is above 0",
+    "the initial altitude (-d) and every waypoint's within `vehicle.limits.altitude_m`; "
+    "`|roll_deg|` and `|pitch_deg|` of `vehicle.initial` within the bank and pitch limits",
+    "`vehicle.limits.accel_mps2`, `roll_rate_dps` and `pitch_rate_dps` contain 0; the "
+    "acceleration range is within what `vehicle.thrust` gives at thrust 0 and 1",
+    "no waypoint repeats the one before it",
+    "`origin.alt_m` within +-20,000 m (the RTA refuses an origin beyond it)",
+    "traffic: ground speed up to 600 m/s, vertical speed up to 150 m/s, and an altitude "
+    "above mean sea level (geodetic, as the RTA reads the report) within [-1,000, 50,000] m "
+    "for the whole flight; ICAO addresses unique",
+    "`sim.duration_s` at least one setpoint period; `sim.adsb_hz` at most "
+    "`sim.telemetry_hz`; the setpoint period a whole number of `sim.dt_s`",
+    "`rta.stale_after_s` longer than the setpoint period, and, with traffic, "
+    "`rta.track_timeout_s` longer than the simulated ADS-B period",
+    "`mavlink.rta_component_id` differs from `mavlink.autopilot_component_id`",
+)
+
+
 def _cross_check(m: Mission) -> list[tuple[str, str]]:
     """Consistency rules that span several keys; each names the key that must change."""
     problems: list[tuple[str, str]] = []
@@ -571,7 +592,28 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
             problems.append(
                 (f"vehicle.limits.{name}", f"expected a range that contains 0, found [{lo}, {hi}]")
             )
+    thrust = m.vehicle.thrust
+    a_lo, a_hi = limits.accel_mps2
+    if a_lo < thrust.accel_at_zero_mps2 or a_hi > thrust.accel_at_full_mps2:
+        problems.append(
+            (
+                "vehicle.limits.accel_mps2",
+                f"expected a range within what the thrust map can give, "
+                f"[{thrust.accel_at_zero_mps2:g}, {thrust.accel_at_full_mps2:g}] (vehicle.thrust "
+                f"at 0 and 1), found [{a_lo:g}, {a_hi:g}]",
+            )
+        )
     waypoints = m.mission.waypoints_ned_m
+    for i, waypoint in enumerate(waypoints):
+        if not floor <= -waypoint[2] <= ceiling:
+            problems.append(
+                (
+                    f"mission.waypoints_ned_m[{i}]",
+                    f"expected an altitude (-d) within vehicle.limits.altitude_m "
+                    f"[{floor}, {ceiling}] (the path would lead out of the envelope), "
+                    f"found {-waypoint[2]:g}",
+                )
+            )
     for i, (a, b) in enumerate(zip(waypoints, waypoints[1:], strict=False)):
         if a == b:
             problems.append(

@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-from fixedwing.mission import CylinderObstacle, Mission, SphereObstacle
+from fixedwing.mission import CROSS_CHECKS, CylinderObstacle, Mission, SphereObstacle
 
 ROOT = Path(__file__).resolve().parent.parent
 OUTPUT = ROOT / "docs" / "configuration.md"
@@ -126,7 +126,22 @@ def render() -> str:
         obstacles += [f"\n### `obstacles[]` with `kind: {kind}`\n"]
         obstacles += ["| key | type | default | allowed | meaning |", "|---|---|---|---|---|"]
         obstacles += _rows(model, "obstacles[].")
-    return HEADER + "\n## Keys\n\n" + "\n".join(table) + "\n" + "\n".join(obstacles) + "\n"
+    rules = [
+        "\n## Rules across keys\n",
+        "Checked after every key is valid on its own; a file that breaks one is refused "
+        "naming the key to change:\n",
+        *[f"- {rule}" for rule in CROSS_CHECKS],
+    ]
+    return (
+        HEADER
+        + "\n## Keys\n\n"
+        + "\n".join(table)
+        + "\n"
+        + "\n".join(obstacles)
+        + "\n"
+        + "\n".join(rules)
+        + "\n"
+    )
 
 
 def main() -> None:

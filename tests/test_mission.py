@@ -897,6 +897,18 @@ IMPOSSIBLE_VALUES = [
         r"expected a value <= 86400.0, found 1e\+300$",
     ),
     case(
+        "waypoint-above-the-ceiling",
+        put("mission.waypoints_ned_m", [[0, 0, -1000], [0, 12000, -7000]]),
+        "mission.waypoints_ned_m[1]",
+        r"expected an altitude \(-d\) within vehicle.limits.altitude_m .*, found 7000$",
+    ),
+    case(
+        "accelerations-the-thrust-cannot-give",
+        put("vehicle.limits.accel_mps2", [-20, 20]),
+        "vehicle.limits.accel_mps2",
+        r"expected a range within what the thrust map can give, \[-10, 10\] .*found \[-20, 20\]$",
+    ),
+    case(
         "a-gain-that-overflows",
         put("rta.gamma", 1e300),
         "rta.gamma",
