@@ -443,8 +443,14 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 def _mapping_without_duplicates(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
+    """The mapping, refusing a key written twice; merge keys (``<<: *anchor``) are YAML's.
+
+    Keys a merge brings in may be overridden by the mapping's own, as YAML intends.
+    """
     seen: dict[Any, Any] = {}
     for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue
         key = loader.construct_object(key_node)
         try:
             duplicate = key in seen

@@ -1509,3 +1509,23 @@ def test_the_generated_table_reaches_every_key_and_bound():
     # every section of DESIGN.md section 7 is reached
     assert {"origin", "sim", "vehicle", "mission", "traffic[0]", "obstacles[0]", "obstacles[1]",
             "rta", "mavlink"} <= set(_sections())  # fmt: skip
+
+
+def test_yaml_merge_keys_share_fields_and_may_be_overridden(tmp_path):
+    """``<<: *anchor`` is YAML; a key the merge brings may be set again, not one written twice."""
+    text = REFERENCE_TEXT.replace(
+        "  - icao: 0xA1B2C3\n",
+        "  - &intruder\n    icao: 0xA1B2C3\n",
+        1,
+    )
+    text = text.replace(
+        "\nobstacles:",
+        "\n  - {<<: *intruder, icao: 0xA1B2C4, callsign: TRF002}\nobstacles:",
+        1,
+    )
+    path = tmp_path / "merged.yaml"
+    path.write_text(text, encoding="utf-8")
+    first, second = load_mission(path).traffic
+    assert (second.icao, second.callsign) == (0xA1B2C4, "TRF002")
+    assert second.position_ned_m == first.position_ned_m
+    assert second.velocity_ned_mps == first.velocity_ned_mps
