@@ -758,6 +758,7 @@ def _traffic_problems(m: Mission) -> list[tuple[str, str]]:
                     f"beyond them is refused by the RTA), found {ground_speed:g} and {abs(vd):g}",
                 )
             )
+            continue  # where it would go is meaningless (and may not be a finite number)
         start, end, lowest = _traffic_altitudes_m(m, aircraft)
         if not (low <= lowest and max(start, end) <= high):
             problems.append(

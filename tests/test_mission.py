@@ -909,6 +909,12 @@ IMPOSSIBLE_VALUES = [
         r"expected a range within what the thrust map can give, \[-10, 10\] .*found \[-20, 20\]$",
     ),
     case(
+        "traffic-velocity-overflowing-a-float",
+        put("traffic[0].velocity_ned_mps", [0, 0, 1e300]),
+        "traffic[0].velocity_ned_mps",
+        "found 0 and 1e.300$",
+    ),
+    case(
         "a-gain-that-overflows",
         put("rta.gamma", 1e300),
         "rta.gamma",
