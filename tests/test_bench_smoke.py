@@ -163,8 +163,14 @@ def test_daemon_stop_line_is_parsed(bench):
 
 
 @pytest.mark.loopback
-def test_probe_measures_the_daemon_over_loopback(bench):
-    result = bench.daemon.run_condition("daemon", 100.0, 5, duration_s=0.4, warmup_s=0.6)
+@pytest.mark.parametrize("busy_poll_s", [0.0, 0.025])
+def test_probe_measures_the_daemon_over_loopback(bench, busy_poll_s):
+    result = bench.daemon.run_condition(
+        "daemon", 100.0, 5, duration_s=0.4, warmup_s=0.6, busy_poll_s=busy_poll_s
+    )
+    assert result["busy_poll_s"] == busy_poll_s
+    if busy_poll_s:  # input every 10 ms inside a 25 ms window: the daemon never waits
+        assert result["peer_cpu_fraction"] > 0.5
     assert result["setpoints_sent"] > 0
     assert result["answered"] + result["dropped"] == result["setpoints_sent"]
     assert result["daemon"] is not None, "the daemon's final log line was not found"

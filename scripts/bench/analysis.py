@@ -33,6 +33,11 @@ def _data(doc: dict, section: str) -> dict | None:
     return None if entry is None else entry["data"]
 
 
+def _as_started(condition: dict) -> bool:
+    """A latency condition of the daemon as a user starts it (no ``--busy-poll``)."""
+    return condition["peer"] == "daemon" and not condition.get("busy_poll_s")
+
+
 def part(parts: dict | None, prefix: str) -> float | None:
     """Median (µs) of the first component whose name starts with ``prefix``."""
     if not parts:
@@ -102,11 +107,25 @@ def targets(doc: dict) -> list[dict]:
     if lat is None:
         add("latency", "not measured", None)
     else:
-        daemon = {k: v for k, v in lat["conditions"].items() if v["peer"] == "daemon"}
+        daemon = {k: v for k, v in lat["conditions"].items() if _as_started(v)}
+        spinning = {
+            k: v
+            for k, v in lat["conditions"].items()
+            if v["peer"] == "daemon" and not _as_started(v)
+        }
         text = "; ".join(
             f"{k}: p99 {v['latency_us'].get('p99_us', float('nan')):.0f} µs, {v['dropped']} dropped"
             for k, v in daemon.items()
         )
+        if spinning:  # shown, not judged: the target is the daemon as a user starts it
+            text += (
+                " (with a CPU kept busy: "
+                + "; ".join(
+                    f"{k}: p99 {v['latency_us'].get('p99_us', float('nan')):.0f} µs"
+                    for k, v in spinning.items()
+                )
+                + ")"
+            )
         add("latency", text, all(v["meets_target"] for v in daemon.values()) if daemon else None)
     ing = _data(doc, "ingest")
     if ing is None:
@@ -446,7 +465,7 @@ def _daemon_findings(doc: dict) -> list[dict]:
     if lat is not None:
         echo = lat["conditions"].get("echo-mavlink")
         worst = max(
-            (c for c in lat["conditions"].values() if c["peer"] == "daemon"),
+            (c for c in lat["conditions"].values() if _as_started(c)),
             key=lambda c: c["latency_us"].get("p99_us", 0.0),
             default=None,
         )
@@ -525,7 +544,7 @@ def _own_answer(lat: dict | None) -> tuple[str, float, float] | None:
     found = []
     for name, c in lat["conditions"].items():
         core = (c.get("daemon") or {}).get("core") or {}
-        if c["peer"] == "daemon" and c["tracks"] and core.get("answer_us_median") is not None:
+        if _as_started(c) and c["tracks"] and core.get("answer_us_median") is not None:
             found.append((core["answer_us_median"], c["latency_us"].get("median_us"), name))
     if not found:
         return None

@@ -38,19 +38,24 @@ __all__ = [
     "parse_stop_line",
 ]
 
-#: (name, peer, setpoint Hz, far tracks at 1 Hz each)
+#: ``rta daemon --busy-poll`` of the spare-CPU rows: longer than a 50 Hz setpoint period,
+#: so the daemon never waits in the kernel (a CPU kept busy).
+SPARE_CPU_BUSY_POLL_S = 0.025
+#: (name, peer, setpoint Hz, far tracks at 1 Hz each, the daemon's ``--busy-poll`` s)
 LATENCY_CONDITIONS = (
-    ("echo-raw", "raw", 100.0, 200),
-    ("echo-mavlink", "mavlink", 100.0, 200),
-    ("daemon 50 Hz, 0 tracks", "daemon", 50.0, 0),
-    ("daemon 100 Hz, 0 tracks", "daemon", 100.0, 0),
-    ("daemon 50 Hz, 200 tracks", "daemon", 50.0, 200),
-    ("daemon 100 Hz, 200 tracks", "daemon", 100.0, 200),
+    ("echo-raw", "raw", 100.0, 200, 0.0),
+    ("echo-mavlink", "mavlink", 100.0, 200, 0.0),
+    ("daemon 50 Hz, 0 tracks", "daemon", 50.0, 0, 0.0),
+    ("daemon 100 Hz, 0 tracks", "daemon", 100.0, 0, 0.0),
+    ("daemon 50 Hz, 200 tracks", "daemon", 50.0, 200, 0.0),
+    ("daemon 100 Hz, 200 tracks", "daemon", 100.0, 200, 0.0),
+    ("daemon 50 Hz, 200 tracks, --busy-poll 0.025", "daemon", 50.0, 200, SPARE_CPU_BUSY_POLL_S),
+    ("daemon 100 Hz, 200 tracks, --busy-poll 0.025", "daemon", 100.0, 200, SPARE_CPU_BUSY_POLL_S),
 )
 QUICK_LATENCY_CONDITIONS = (
-    ("echo-mavlink", "mavlink", 100.0, 200),
-    ("daemon 100 Hz, 0 tracks", "daemon", 100.0, 0),
-    ("daemon 100 Hz, 200 tracks", "daemon", 100.0, 200),
+    ("echo-mavlink", "mavlink", 100.0, 200, 0.0),
+    ("daemon 100 Hz, 0 tracks", "daemon", 100.0, 0, 0.0),
+    ("daemon 100 Hz, 200 tracks", "daemon", 100.0, 200, 0.0),
 )
 INGEST_RATES = (500, 1000, 2000, 4000, 8000, 12000, 16000)
 QUICK_INGEST_RATES = (1000, 4000)
@@ -115,11 +120,14 @@ def run_condition(
     max_tracks: int | None = None,
     work_dir: Path | None = None,
     profiler=None,
+    busy_poll_s: float = 0.0,
 ) -> dict:
     """One peer (``daemon``, ``raw`` or ``mavlink`` echo) measured by one probe.
 
     Parameters
     ----------
+    busy_poll_s : float
+        The daemon's ``--busy-poll`` (0: as a user starts it, never spinning).
     profiler : callable, optional
         ``profiler(pid, seconds)`` is called with the peer's pid once the probe runs
         (py-spy attaching); returns a handle with ``.wait()``.
@@ -165,7 +173,7 @@ def run_condition(
         log_dir = tmp / "logs"
         log_dir.mkdir()
         if peer == "daemon":
-            peer_cmd = daemon_command(config, log_dir)
+            peer_cmd = daemon_command(config, log_dir, busy_poll_s)
         else:
             peer_cmd = [
                 sys.executable,
@@ -213,6 +221,7 @@ def run_condition(
             )
         result = json.loads(result_path.read_text())
         result["peer"] = peer
+        result["busy_poll_s"] = busy_poll_s if peer == "daemon" else 0.0
         result["peer_exit_code"] = peer_code
         if peer == "daemon":
             stopped = parse_stop_line(stderr)
@@ -229,8 +238,10 @@ def run_condition(
 def measure_latency(conditions, duration_s: float, warmup_s: float) -> dict:
     """Latency of every condition, the echo baselines first, in one run."""
     out = {}
-    for name, peer, rate_hz, tracks in conditions:
-        out[name] = run_condition(peer, rate_hz, tracks, duration_s, warmup_s)
+    for name, peer, rate_hz, tracks, busy_poll_s in conditions:
+        out[name] = run_condition(
+            peer, rate_hz, tracks, duration_s, warmup_s, busy_poll_s=busy_poll_s
+        )
     baseline = out.get("echo-mavlink") or out.get("echo-raw")
     for entry in out.values():
         lat = entry["latency_us"]

@@ -386,7 +386,11 @@ def _latency(d: dict) -> str:
             "(`answer_us_median`, `answer_us_p99`): its clock, from its poll seeing input to "
             "the command written, so decoding the setpoint's batch, the messages ahead of it, "
             "the snapshot, the filter and the encode; the rest of the probe's figure is the "
-            "wire, the wake-ups and any wait for a CPU.",
+            "wire, the wake-ups and any wait for a CPU. The `--busy-poll 0.025` rows run "
+            "the daemon with that option (`mavio.busypoll`): it never waits in the kernel, so "
+            "it keeps a CPU busy (*peer CPU %*), as a companion computer with a core to spare "
+            "could; they are shown beside the target, which is judged on the daemon as a user "
+            "starts it.",
             "",
             table(
                 [
