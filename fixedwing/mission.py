@@ -525,7 +525,8 @@ def parse_mission(data: Any, source: str | Path = "<mission>") -> Mission:
 CROSS_CHECKS = (
     "`vehicle.initial.speed_mps` and `mission.speed_mps` within `vehicle.limits.speed_mps`, "
     "whose stall speed (the lower end) is above 0",
-    "the initial altitude (-d) and every waypoint's within `vehicle.limits.altitude_m`; "
+    "the initial altitude (-d) within `vehicle.limits.altitude_m` (waypoints may lie "
+    "outside it: keeping the aircraft inside is the filter's job); "
     "`|roll_deg|` and `|pitch_deg|` of `vehicle.initial` within the bank and pitch limits",
     "`vehicle.limits.accel_mps2`, `roll_rate_dps` and `pitch_rate_dps` contain 0; the "
     "acceleration range is within what `vehicle.thrust` gives at thrust 0 and 1",
@@ -536,7 +537,7 @@ CROSS_CHECKS = (
     "for the whole flight; ICAO addresses unique",
     "`sim.duration_s` at least one setpoint period; `sim.adsb_hz` at most "
     "`sim.telemetry_hz`; the setpoint period a whole number of `sim.dt_s`",
-    "`rta.stale_after_s` longer than the setpoint period, and, with traffic, "
+    "`rta.stale_after_s` at least the setpoint period, and, with traffic, "
     "`rta.track_timeout_s` longer than the simulated ADS-B period",
     "`mavlink.rta_component_id` differs from `mavlink.autopilot_component_id`",
 )
@@ -610,16 +611,6 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
             )
         )
     waypoints = m.mission.waypoints_ned_m
-    for i, waypoint in enumerate(waypoints):
-        if not floor <= -waypoint[2] <= ceiling:
-            problems.append(
-                (
-                    f"mission.waypoints_ned_m[{i}]",
-                    f"expected an altitude (-d) within vehicle.limits.altitude_m "
-                    f"[{floor}, {ceiling}] (the path would lead out of the envelope), "
-                    f"found {-waypoint[2]:g}",
-                )
-            )
     for i, (a, b) in enumerate(zip(waypoints, waypoints[1:], strict=False)):
         if a == b:
             problems.append(
@@ -653,11 +644,11 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
             )
         )
     period_s = m.sim.control_period_s
-    if not m.rta.stale_after_s > period_s:
+    if not m.rta.stale_after_s >= period_s:
         problems.append(
             (
                 "rta.stale_after_s",
-                f"expected more than the setpoint period 1 / sim.telemetry_hz = {period_s:g} s "
+                f"expected at least the setpoint period 1 / sim.telemetry_hz = {period_s:g} s "
                 "(the vehicle's clock and state move once a period: the RTA would hold "
                 f"between any two), found {m.rta.stale_after_s:g}",
             )

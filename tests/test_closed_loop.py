@@ -182,3 +182,19 @@ def test_an_aircraft_inside_a_collision_sphere_leaves_it(filter_name):
     assert separation[t_s.searchsorted(6.0)] > 16.5
     assert separation[-1] > 28.0
     assert outcome.result["intervention_s"] > 5.0
+
+
+@pytest.mark.parametrize("filter_name", ["c3bf", "c3bf-backstep", "molnar"])
+def test_a_path_through_the_floor_is_flown_above_it(filter_name):
+    """The plan descends to 5 m over a 30 m floor: the nominal flight goes through the
+    ground, the filtered one holds the floor (the envelope's altitude rows)."""
+    mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index("uav-static-25")])
+    plan = mission.mission.model_copy(
+        update={"waypoints_ned_m": [(0, 0, -150), (0, 800, -5), (0, 5000, -5)]}
+    )
+    mission = mission.model_copy(update={"obstacles": [], "mission": plan})
+    floor = mission.vehicle.limits.altitude_m[0]
+    nominal = simulate(mission.with_filter("none")).flight.trace()["x"]
+    assert -nominal[:, 2].max() < floor
+    filtered = simulate(mission.with_filter(filter_name)).flight.trace()["x"]
+    assert -filtered[:, 2].max() >= floor

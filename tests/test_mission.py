@@ -882,7 +882,7 @@ IMPOSSIBLE_VALUES = [
         "stale-after-below-the-setpoint-period",
         put("rta.stale_after_s", 0.01),
         "rta.stale_after_s",
-        r"expected more than the setpoint period 1 / sim.telemetry_hz = 0.02 s .*, found 0.01$",
+        r"expected at least the setpoint period 1 / sim.telemetry_hz = 0.02 s .*, found 0.01$",
     ),
     case(
         "tracks-expiring-between-reports",
@@ -895,12 +895,6 @@ IMPOSSIBLE_VALUES = [
         put("sim.duration_s", 1e300),
         "sim.duration_s",
         r"expected a value <= 86400.0, found 1e\+300$",
-    ),
-    case(
-        "waypoint-above-the-ceiling",
-        put("mission.waypoints_ned_m", [[0, 0, -1000], [0, 12000, -7000]]),
-        "mission.waypoints_ned_m[1]",
-        r"expected an altitude \(-d\) within vehicle.limits.altitude_m .*, found 7000$",
     ),
     case(
         "accelerations-the-thrust-cannot-give",
@@ -1535,3 +1529,13 @@ def test_yaml_merge_keys_share_fields_and_may_be_overridden(tmp_path):
     assert (second.icao, second.callsign) == (0xA1B2C4, "TRF002")
     assert second.position_ned_m == first.position_ned_m
     assert second.velocity_ned_mps == first.velocity_ned_mps
+
+
+def test_a_path_that_leaves_the_envelope_is_a_mission_for_the_filter(tmp_path):
+    """Waypoints above the ceiling or below the floor are accepted: holding the envelope
+    against a bad plan is what the RTA is for, and a test scenario may ask for it."""
+    document = yaml.safe_load(REFERENCE_TEXT)
+    document["mission"]["waypoints_ned_m"] = [[0, 0, -1000], [0, 6000, -20], [0, 12000, -7000]]
+    path = tmp_path / "through-the-floor.yaml"
+    path.write_text(yaml.safe_dump(document), encoding="utf-8")
+    assert load_mission(path).mission.waypoints_ned_m[1] == (0.0, 6000.0, -20.0)
