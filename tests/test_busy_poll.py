@@ -32,14 +32,17 @@ FLIGHT_KEYS = (
 
 
 def test_the_window_is_open_only_for_its_length_after_open():
-    window = BusyWindow(0.05)
+    window = BusyWindow(1.0)  # long enough that no stall of a loaded machine closes it
     assert window.timeout(0.3) == 0.3  # never opened: the loop's own time-out
     window.open()
     assert window.timeout(0.3) == 0.0
-    time.sleep(0.08)
-    assert window.timeout(0.3) == 0.3
-    window.open()
-    assert window.timeout(0.3) == 0.0
+    short = BusyWindow(0.02)
+    short.open()
+    time.sleep(0.05)
+    assert short.timeout(0.3) == 0.3
+    short.window_s = 1.0
+    short.open()  # opened again by the next input
+    assert short.timeout(0.3) == 0.0
 
 
 def test_a_zero_window_never_opens():
