@@ -24,10 +24,12 @@ from tests.support.procs import daemon_config, with_sim
 
 CONFIG = "configs/uav-static-25.yaml"
 START_S = 20.0  # longest wait for the daemon to come up (imports, set-up)
+#: The flight's own figures (``setpoints_accepted`` is left out: it counts the answers to
+#: the pre-flight repeats too, and how many go out depends on how fast the daemon starts).
 FLIGHT_KEYS = (
     "collision", "min_separation_m", "min_clearance_m", "per_object", "max_path_deviation_m",
     "rms_path_deviation_m", "control_effort", "intervention_s", "infeasible_steps",
-    "rta_missed_steps", "failsafe_events", "setpoints", "setpoints_accepted",
+    "rta_missed_steps", "failsafe_events", "setpoints",
 )  # fmt: skip
 
 
