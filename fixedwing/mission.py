@@ -112,8 +112,10 @@ Coordinate = Annotated[
 ]
 Position3 = tuple[Coordinate, Coordinate, Coordinate]
 Position2 = tuple[Coordinate, Coordinate]
-#: A size (radius, margin; m): positive, and at most 100 km.
+#: A size (radius; m): positive, and at most 100 km.
 Length = Annotated[float, BeforeValidator(_number), Field(gt=0, le=MAX_LENGTH_M)]
+#: A size that may be 0 (an own radius, a margin; m), at most 100 km.
+Clearance = Annotated[NonNegative, Field(le=MAX_LENGTH_M)]
 #: A time constant of the filter (look-ahead, horizon; s): positive, at most an hour.
 Lookahead = Annotated[float, BeforeValidator(_number), Field(gt=0, le=3600.0)]
 Interval = Annotated[tuple[Number, Number], AfterValidator(_increasing)]
@@ -265,9 +267,7 @@ class Vehicle(_Section):
     """The own aircraft."""
 
     initial: InitialState = Field(description="state at t = 0")
-    radius_m: Annotated[NonNegative, Field(le=MAX_LENGTH_M)] = Field(
-        10.0, description="radius of the sphere around the aircraft"
-    )
+    radius_m: Clearance = Field(10.0, description="radius of the sphere around the aircraft")
     limits: Limits = Field(Limits(), description="actuator limits and flight envelope")
     thrust: Thrust = Field(Thrust(), description="thrust map")
 
@@ -349,12 +349,8 @@ class RTA(_Section):
     lambda_: Positive = Field(
         1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
     )
-    margin_m: Annotated[NonNegative, Field(le=MAX_LENGTH_M)] = Field(
-        30.0, description="d_s: r = r_obs + r_uav + d_s"
-    )
-    traffic_radius_m: Annotated[NonNegative, Field(le=MAX_LENGTH_M)] = Field(
-        60.0, description="radius assumed for ADS-B traffic"
-    )
+    margin_m: Clearance = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
+    traffic_radius_m: Clearance = Field(60.0, description="radius assumed for ADS-B traffic")
     weights: tuple[Positive, Positive, Positive] = Field(
         (1.0, 1.0, 1.0), description="diagonal of W, on (A_T, P, Q)"
     )
@@ -703,6 +699,10 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
     return problems
 
 
+#: Only to find when a straight track is lowest; the altitudes themselves are exact.
+_MEAN_EARTH_RADIUS_M = 6_371_000.0
+
+
 def _traffic_altitudes_m(m: Mission, aircraft: TrafficAircraft) -> tuple[float, float, float]:
     """Geodetic altitudes (m) of ``aircraft`` at t = 0, at the end, and the lowest between.
 
@@ -718,8 +718,9 @@ def _traffic_altitudes_m(m: Mission, aircraft: TrafficAircraft) -> tuple[float, 
     horizontal_sq = float(v[0] ** 2 + v[1] ** 2)
     lowest_t = 0.0
     if horizontal_sq > 0.0:
-        radius = 6_371_000.0
-        lowest_t = (radius * v[2] - float(p0[0] * v[0] + p0[1] * v[1])) / horizontal_sq
+        lowest_t = (
+            _MEAN_EARTH_RADIUS_M * v[2] - float(p0[0] * v[0] + p0[1] * v[1])
+        ) / horizontal_sq
         lowest_t = min(max(lowest_t, 0.0), duration)
 
     def altitude(t_s: float) -> float:

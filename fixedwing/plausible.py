@@ -1,5 +1,8 @@
 """What a report can plausibly say: bounds shared by the daemon's checks and the mission file.
 
+The last two bounds are the mission file's own: how far its local frame reaches and how
+large its sizes may be.
+
 The daemon refuses ADS-B reports and NED origins outside these bounds (each refusal
 counted and logged), so the mission file refuses traffic and an origin that would
 produce them: a scenario could otherwise fly an aircraft that the RTA is never told

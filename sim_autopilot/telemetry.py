@@ -77,13 +77,13 @@ def heading_cdeg(north: float, east: float) -> int:
     return round(math.degrees(math.atan2(east, north)) * 100.0) % 36000
 
 
-def _clip_int16(value: float) -> int:
-    return int(max(-_INT16, min(_INT16, round(value))))
+def _saturated(value: float, limit: int) -> int:
+    """``value`` rounded and held within ``[-limit, limit]``, the range of its integer field.
 
-
-def _clip_int32(value: float) -> int:
-    """An int32 field's value, saturated: an altitude beyond 2,147 km does not fit in mm."""
-    return int(max(-_INT32, min(_INT32, round(value))))
+    For int16 velocities (cm/s) and int32 altitudes (mm): an altitude beyond 2,147 km
+    does not fit in mm.
+    """
+    return int(max(-limit, min(limit, round(value))))
 
 
 def heartbeat(mav: mavlink2.MAVLink, offboard: bool) -> mavlink2.MAVLink_message:
@@ -139,11 +139,11 @@ def state_messages(
                 time_boot_ms,
                 round(lat * 1e7),
                 round(lon * 1e7),
-                _clip_int32(alt * 1000.0),
-                _clip_int32(-x[2] * 1000.0),
-                _clip_int16(v[0] * 100.0),
-                _clip_int16(v[1] * 100.0),
-                _clip_int16(v[2] * 100.0),
+                _saturated(alt * 1000.0, _INT32),
+                _saturated(-x[2] * 1000.0, _INT32),
+                _saturated(v[0] * 100.0, _INT16),
+                _saturated(v[1] * 100.0, _INT16),
+                _saturated(v[2] * 100.0, _INT16),
                 heading,
             )
         )
@@ -219,7 +219,7 @@ def adsb_vehicle(
         round(alt * 1000.0),
         heading_cdeg(vn, ve),
         min(round(math.hypot(vn, ve) * 100.0), 65535),
-        _clip_int16(-vd * 100.0),
+        _saturated(-vd * 100.0, _INT16),
         callsign.encode("ascii")[:8],
         mavlink2.ADSB_EMITTER_TYPE_LIGHT,
         0,
