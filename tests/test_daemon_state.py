@@ -623,15 +623,19 @@ def test_the_core_holds_when_the_setpoint_is_far_ahead_of_the_state():
     for msg in state(1600):  # fresh telemetry again: answers again
         core.handle(msg)
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1600)))
-    second = core.handle(setpoint(2200))  # a new episode is reported again
-    assert kinds(second) == ["STATUSTEXT"]
-    assert core.counters["held_stale_state"] == 4
-    assert core.counters["setpoints_answered"] == 2
+    # the state stops again while the setpoints go on: a new episode is reported again
+    replies = {t_ms: kinds(core.handle(setpoint(t_ms))) for t_ms in range(1620, 2201, 20)}
+    assert all(replies[t_ms] == ["SET_ATTITUDE_TARGET"] for t_ms in range(1620, 2101, 20))
+    assert replies[2120] == ["STATUSTEXT"]
+    assert all(replies[t_ms] == [] for t_ms in range(2140, 2201, 20))
+    assert core.counters["held_stale_state"] == 3 + 5
+    assert core.counters["setpoints_answered"] == 2 + 25
 
 
 def test_the_core_holds_when_part_of_the_state_is_stale():
     core = ready_core(t_ms=1000)
-    core.handle(state(1600)[0])  # only ATTITUDE is fresh; the position is 0.6 s old
+    for t_ms in range(1020, 1601, 20):  # only ATTITUDE goes on; the position ends 0.6 s old
+        core.handle(state(t_ms)[0])
     assert kinds(core.handle(setpoint(1600))) == ["STATUSTEXT"]
     assert core.counters["held_stale_state"] == 1
 
@@ -927,6 +931,79 @@ def test_a_stopped_autopilot_clock_holds_the_setpoints_until_it_moves_again():
         core.handle(msg)
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1020)))
     assert core.holding is None
+
+
+def _fly_real_time(core, wall, start_ms, end_ms, extra=None):
+    """Telemetry and a setpoint every 20 ms of vehicle and wall time; ``extra`` maps a
+    time (ms) to one more message sent just before that burst. Returns the roll angle
+    (rad) each answered setpoint was filtered with, by time."""
+    rolls = {}
+    for t_ms in range(start_ms, end_ms, 20):
+        wall.now_s += 0.02
+        if extra and t_ms in extra:
+            core.handle(extra[t_ms])
+        for msg in state(t_ms):
+            core.handle(msg)
+        if "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(t_ms))):
+            rolls[t_ms] = float(core.last_answer.result.rows.h[2])  # bank-max: limit - roll
+    return rolls
+
+
+@pytest.mark.parametrize("ahead_ms", [700, 1000, 1900])
+@pytest.mark.parametrize("forged", ["attitude", "position", "setpoint"])
+def test_one_message_stamped_ahead_of_the_clock_is_refused(forged, ahead_ms):
+    """A single ATTITUDE, LOCAL_POSITION_NED or ATTITUDE_TARGET stamped up to 2 s in the
+    future, 20 ms after the last message: refused as ``clock_ahead``. Before, it moved the
+    clock, its state was used, and every genuine message after it was refused as late
+    until the clock caught up (about 2 s without answers, and the autopilot's failsafe)."""
+    wall = _Clock()
+    core = RTACore(load_mission(MISSION_PATH), clock=wall)
+    for msg in origin_messages():
+        core.handle(msg)
+    at_ms = 1500
+    bad = {
+        "attitude": attitude(at_ms + ahead_ms, roll=0.3),
+        "position": position(at_ms + ahead_ms, x=3000.0),
+        "setpoint": setpoint(at_ms + ahead_ms),
+    }[forged]
+    rolls = _fly_real_time(core, wall, 1000, 3000, extra={at_ms: bad})
+    assert core.counters["clock_ahead"] == 1
+    assert len(rolls) == 100, "every genuine setpoint answered"
+    bank_max = core.filter.settings.envelope.bank_rad
+    assert all(h == pytest.approx(bank_max, abs=1e-6) for h in rolls.values()), "wings level"
+    assert core.own.rejected["out_of_order"] == 0
+    assert core.counters["setpoint_out_of_order"] == 0
+
+
+def test_telemetry_that_comes_back_after_a_gap_is_believed():
+    """The autopilot's link is down for 1.5 s of wall time: its first messages after the
+    gap are as far ahead as the time that passed, and are taken at once."""
+    wall = _Clock()
+    core = RTACore(load_mission(MISSION_PATH), clock=wall)
+    for msg in origin_messages():
+        core.handle(msg)
+    before = _fly_real_time(core, wall, 1000, 1500)
+    wall.now_s += 1.5
+    after = _fly_real_time(core, wall, 3000, 3500)
+    assert len(before) == len(after) == 25
+    assert core.counters["clock_ahead"] == 0
+
+
+def test_a_clock_faster_than_wall_time_is_followed_in_steps():
+    """In lockstep the vehicle clock runs tens of times faster than wall time, one
+    telemetry period per exchange: every step is taken."""
+    wall = _Clock()
+    core = RTACore(load_mission(MISSION_PATH), clock=wall)
+    for msg in origin_messages():
+        core.handle(msg)
+    answered = 0
+    for t_ms in range(1000, 5000, 20):
+        wall.now_s += 0.0005
+        for msg in state(t_ms):
+            core.handle(msg)
+        answered += "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(t_ms)))
+    assert answered == 200
+    assert core.counters["clock_ahead"] == 0
 
 
 def controller_setpoint(t_ms, u_des=(0.0, 0.0, 0.0), target=(1, 1)):

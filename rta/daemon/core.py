@@ -9,10 +9,11 @@ Whom it listens to: own-state telemetry, the NED origin and ATTITUDE_TARGET only
 from the configured autopilot (system and component id); ADSB_VEHICLE from any
 component of the vehicle's system (an ADS-B receiver, or the autopilot forwarding
 one); every other sender of those messages is counted as ``spoofed_source``.
-A message from the autopilot stamped more than 2 s away from its clock is refused
-(``clock_ahead``, ``clock_behind``) until three in a row confirm the jump (see
-:mod:`rta.daemon.own_state`); a confirmed jump back is a reboot, which drops the
-state and the traffic. :meth:`RTACore.summary` is every counter by reason.
+A message from the autopilot stamped more than 2 s behind its clock, or further
+ahead than time can have passed (``rta.stale_after_s`` plus what the wall time since
+the last message allows), is refused (``clock_behind``, ``clock_ahead``) until three
+in a row confirm the jump (see :mod:`rta.daemon.own_state`); a confirmed jump back is
+a reboot, which drops the state and the traffic. :meth:`RTACore.summary` is every counter by reason.
 
 For each ATTITUDE_TARGET (DESIGN.md section 6): once the NED origin is known and
 the own state is complete and no older than ``rta.stale_after_s`` on the vehicle's
@@ -129,7 +130,7 @@ class RTACore:
         self.source: SetpointSource = (
             ControllerSetpoints(self.thrust_map) if inline else AutopilotSetpoints(self.thrust_map)
         )
-        self.own = OwnState(clock)
+        self.own = OwnState(clock, ahead_tolerance_s=mission.rta.stale_after_s)
         self.traffic = TrafficTable(mission.rta.max_tracks, mission.rta.track_timeout_s)
         self.stale_after_s = mission.rta.stale_after_s
         self.origin: GeodeticOrigin | None = None

@@ -17,16 +17,21 @@ autopilot that sends its position less often than its setpoints (a low stream ra
 for the position) would otherwise put the aircraft up to ``V * rta.stale_after_s``
 behind where it is. The angles and the airspeed are used as they came.
 
-The vehicle clock believes a jump of more than 2 s, back (the autopilot rebooted)
-or ahead (telemetry coming back after a gap), only when
-:data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row agree on it *and* no message
-on the old clock has arrived for :data:`CLOCK_JUMP_SILENCE_S` of wall time (a
-rebooted autopilot, or one whose link was down, has been silent that long);
+The vehicle clock believes a jump, back by more than 2 s (the autopilot rebooted)
+or ahead by more than time can have passed (telemetry coming back after a gap),
+only when :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row agree on it *and* no
+message on the old clock has arrived for :data:`CLOCK_JUMP_SILENCE_S` of wall time
+(a rebooted autopilot, or one whose link was down, has been silent that long);
 until then those messages are refused (``"behind"``, ``"ahead"``). One message
 stamped far in the past or the future, or a burst of them (misrouted, replayed or
 forged, or another vehicle with the same ids) would otherwise wipe the state and
 the traffic as a "reboot", or move the clock so far that every genuine message
-after it looked like one.
+after it looked late and was refused. "Ahead by more than time can have passed"
+is more than ``ahead_tolerance_s`` (the daemon's ``rta.stale_after_s``) plus
+:data:`MAX_CLOCK_RATE` times the wall time since the last message on the clock,
+and at most 2 s: between two messages the clock of an autopilot in real time moves
+by at most the wall time between them, and the mock autopilot's, in lockstep or at
+any ``--speed``, by at most one telemetry period unless messages were lost.
 
 The wall clock is used for this silence and for one more check: a vehicle clock
 that has stopped (an autopilot, or a link relay, repeating the same stamped
@@ -51,6 +56,7 @@ __all__ = [
     "CLOCK_JUMP_S",
     "CLOCK_JUMP_CONFIRMATIONS",
     "CLOCK_JUMP_SILENCE_S",
+    "MAX_CLOCK_RATE",
     "OwnState",
     "StateSample",
 ]
@@ -63,6 +69,10 @@ CLOCK_JUMP_S = 2.0
 CLOCK_JUMP_CONFIRMATIONS = 3
 #: Wall time without a message on the old clock before a jump is believed (s).
 CLOCK_JUMP_SILENCE_S = 0.25
+#: Fastest the vehicle clock is believed to run, in vehicle seconds per wall second,
+#: beyond ``ahead_tolerance_s``: a message further ahead is a jump to be confirmed. Real
+#: time is 1; the rest leaves room for a sped-up mock autopilot that lost messages.
+MAX_CLOCK_RATE = 5.0
 
 
 @dataclass(frozen=True)
@@ -80,9 +90,15 @@ class OwnState:
     ----------
     clock : callable, optional
         Monotonic wall clock (s) for the silence before a clock jump; for tests.
+    ahead_tolerance_s : float
+        How far ahead of the clock (s) a message may be stamped however soon it comes
+        after the last one (the daemon passes ``rta.stale_after_s``).
     """
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, clock: Callable[[], float] = time.monotonic, ahead_tolerance_s: float = 0.5
+    ) -> None:
+        self.ahead_tolerance_s = ahead_tolerance_s
         self.rejected: Counter[str] = Counter()
         self.clock_resets = 0
         self.clock_jumps_ahead = 0
@@ -108,7 +124,8 @@ class OwnState:
         -------
         str
             ``"ok"``: the clock advanced (or the message is a little late);
-            ``"behind"``, ``"ahead"``: more than 2 s off and not yet confirmed (by
+            ``"behind"``, ``"ahead"``: more than 2 s behind, or further ahead than
+            time can have passed (module docstring), and not yet confirmed (by
             :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row after
             :data:`CLOCK_JUMP_SILENCE_S` without the old clock): refuse the message;
             ``"reset"``: a confirmed jump back, a reboot: everything known was dropped.
@@ -116,7 +133,10 @@ class OwnState:
         t = time_boot_ms / 1000.0
         now = self._clock()
         latest = self.latest_vehicle_time_s
-        if not math.isfinite(latest) or abs(t - latest) <= CLOCK_JUMP_S:
+        ahead_limit_s = min(
+            CLOCK_JUMP_S, self.ahead_tolerance_s + MAX_CLOCK_RATE * (now - self._last_on_clock)
+        )
+        if not math.isfinite(latest) or -CLOCK_JUMP_S <= t - latest <= ahead_limit_s:
             self._jump = None
             self._last_on_clock = now
             if t > latest:
