@@ -268,6 +268,13 @@ class Vehicle(_Section):
 
     initial: InitialState = Field(description="state at t = 0")
     radius_m: Clearance = Field(10.0, description="radius of the sphere around the aircraft")
+    icao: Annotated[int | None, BeforeValidator(_integer)] = Field(
+        None,
+        ge=0,
+        le=0xFFFFFF,
+        description="the aircraft's own 24-bit ICAO address: the RTA ignores ADS-B reports of "
+        "it (an ADS-B receiver hearing the aircraft's own transponder); null: none",
+    )
     limits: Limits = Field(Limits(), description="actuator limits and flight envelope")
     thrust: Thrust = Field(Thrust(), description="thrust map")
 
@@ -530,7 +537,7 @@ CROSS_CHECKS = (
     "`origin.alt_m` within +-20,000 m (the RTA refuses an origin beyond it)",
     "traffic: ground speed up to 600 m/s, vertical speed up to 150 m/s, and an altitude "
     "above mean sea level (geodetic, as the RTA reads the report) within [-1,000, 50,000] m "
-    "for the whole flight; ICAO addresses unique",
+    "for the whole flight; ICAO addresses unique, and none is `vehicle.icao`",
     "`sim.duration_s` at least one setpoint period; `sim.adsb_hz` at most "
     "`sim.telemetry_hz`; the setpoint period a whole number of `sim.dt_s`",
     "`rta.stale_after_s` at least the setpoint period, and, with traffic, "
@@ -678,6 +685,14 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                 )
             )
         seen.setdefault(aircraft.icao, i)
+        if aircraft.icao == m.vehicle.icao:
+            problems.append(
+                (
+                    f"traffic[{i}].icao",
+                    f"the own aircraft's address 0x{aircraft.icao:06X} (vehicle.icao): the RTA "
+                    "ignores its reports",
+                )
+            )
     steps = 1.0 / (m.sim.telemetry_hz * m.sim.dt_s)
     if steps < 1.0 - 1e-9 or abs(steps - round(steps)) > 1e-6:
         problems.append(

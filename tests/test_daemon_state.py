@@ -477,6 +477,58 @@ def test_an_autopilot_reboot_resets_the_clock_and_drops_the_state():
     assert own.sample(0.24) is None, "state from before the reboot must not be used"
 
 
+def test_traffic_is_carried_into_the_frame_of_a_moved_origin():
+    """An estimator that resets its origin in flight (here 2 m north) does not move the
+    traffic: the track is carried into the new frame and the next setpoint, before any
+    new ADS-B report, is still filtered against it. Dropping the tracks left a known
+    intruder out of the filter until its next report."""
+    core = ready_core(t_ms=1000)
+    assert core.handle(adsb([0, 300, -150], [0, -25.0, 0], ORIGIN)) == []
+    assert core.last_answer is None
+    core.handle(setpoint(1000))
+    assert core.last_answer.result.intervened, "the head-on intruder is filtered against"
+    before, _ = only_track(core.traffic, 1.0)
+
+    moved = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([2.0, 0.0, 0.0])))
+    message = ENCODER.gps_global_origin_encode(
+        round(moved.lat_deg * 1e7), round(moved.lon_deg * 1e7), round(moved.alt_m * 1000), 0
+    )
+    assert core.handle(over_the_wire(message)) == []
+    assert core.origin.lat_deg == pytest.approx(moved.lat_deg, abs=1e-7), "the new origin"
+    after, _ = only_track(core.traffic, 1.0)
+    np.testing.assert_allclose(after - before, [-2.0, 0.0, 0.0], atol=0.02)
+    for msg in state(1020):
+        core.handle(msg)
+    core.handle(setpoint(1020))
+    assert core.last_answer.result.intervened, "still filtered before the next report"
+
+
+@pytest.mark.parametrize("own_icao", [None, 0xC0FFEE])
+def test_the_own_aircrafts_adsb_reports_are_ignored(own_icao):
+    """An ADS-B receiver hears the aircraft's own transponder: with ``vehicle.icao`` set,
+    that report is counted and not kept, and the setpoint passes; without it the filter
+    sees an intruder inside the aircraft's own collision sphere."""
+    mission = load_mission(MISSION_PATH)
+    mission = mission.model_copy(
+        update={"vehicle": mission.vehicle.model_copy(update={"icao": own_icao})}
+    )
+    core = RTACore(mission)
+    for msg in [*origin_messages(), *state(1000)]:
+        core.handle(msg)
+    own_report = adsb([0, 0, -150], [0, 25.0, 0], ORIGIN, icao=0xC0FFEE)
+    assert core.handle(own_report) == [], "expected, so not reported on the link"
+    replies = core.handle(setpoint(1000))
+    if own_icao is None:
+        assert len(core.traffic) == 1 and core.last_answer.result.violated
+    else:
+        assert len(core.traffic) == 0
+        assert core.counters["adsb_own_aircraft"] == 1
+        assert kinds(replies) == ["SET_ATTITUDE_TARGET"]
+        assert not core.last_answer.result.intervened
+        assert core.handle(adsb([0, 300, -150], [0, -25.0, 0], ORIGIN)) == []
+        assert len(core.traffic) == 1, "other aircraft are kept"
+
+
 def test_the_core_drops_traffic_when_the_autopilot_reboots():
     core = ready_core(t_ms=60_000)
     assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)) == []

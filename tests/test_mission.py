@@ -1411,7 +1411,7 @@ def _wrong_type(path: str, info) -> list:
         value, detail = 5, "expected a mapping of keys"
     elif annotation is bool:
         value, detail = "sometimes", "expected true or false"
-    elif annotation is int:
+    elif annotation in (int, int | None):
         value, detail = "fast", "expected an integer, found the text 'fast'"
     elif annotation is float:
         value, detail = "fast", "expected a number, found the text 'fast'"

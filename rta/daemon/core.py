@@ -131,7 +131,9 @@ class RTACore:
             ControllerSetpoints(self.thrust_map) if inline else AutopilotSetpoints(self.thrust_map)
         )
         self.own = OwnState(clock, ahead_tolerance_s=mission.rta.stale_after_s)
-        self.traffic = TrafficTable(mission.rta.max_tracks, mission.rta.track_timeout_s)
+        self.traffic = TrafficTable(
+            mission.rta.max_tracks, mission.rta.track_timeout_s, mission.vehicle.icao
+        )
         self.stale_after_s = mission.rta.stale_after_s
         self.origin: GeodeticOrigin | None = None
         self.filter: SafetyFilter | None = None
@@ -254,7 +256,8 @@ class RTACore:
 
         The operator hears of traffic the RTA cannot protect against (at most one
         STATUSTEXT every 2 s of vehicle time); reports before the NED origin is known
-        are only counted, since the hold already says the RTA is waiting for it.
+        are only counted, since the hold already says the RTA is waiting for it, and so
+        are the own aircraft's (``vehicle.icao``), which are expected.
         """
         if msg.get_srcSystem() != self.system_id:
             self.count("spoofed_source", f"ADSB_VEHICLE from system {msg.get_srcSystem()}")
@@ -264,7 +267,7 @@ class RTACore:
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
-            reported = reason != "no_origin" and math.isfinite(now)
+            reported = reason not in ("no_origin", "own_aircraft") and math.isfinite(now)
             if reported and self._report_due("adsb_rejected", round(now * 1000.0)):
                 text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
                 return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
@@ -296,7 +299,12 @@ class RTACore:
         if self.origin is not None:
             if home or np.allclose(self.origin.to_ned(lat, lon, alt), 0.0, atol=0.05):
                 return
-            log.warning("NED origin moved to %.7f %.7f %.1f m: traffic dropped", lat, lon, alt)
+            log.warning(
+                "NED origin moved to %.7f %.7f %.1f m: map and traffic carried into the new frame",
+                lat,
+                lon,
+                alt,
+            )
         if any(offset):
             self.origin = GeodeticOrigin.placing(lat, lon, alt, np.array(offset))
         else:

@@ -7,7 +7,10 @@ heading, horizontal and vertical speed (vertical positive up on the wire, so
 minus its ``tslc`` (time since last contact). Tracks are predicted to any instant
 with constant velocity and dropped after ``rta.track_timeout_s`` without a report.
 
-Rejected and counted by reason: reports without valid coordinates or altitude,
+Reports of the own aircraft (``vehicle.icao``: an ADS-B receiver hears the aircraft's
+own transponder) are counted as ``own_aircraft`` and not kept: that track would sit
+inside the aircraft's own collision sphere. Rejected and counted by reason: reports
+without valid coordinates or altitude,
 NaN-free but impossible values (latitude beyond 90 deg, altitude outside
 [-1 km, 50 km], heading >= 360 deg, speeds faster than any aircraft), a report
 from the far past, and a new track when the table is full and the newcomer is
@@ -55,11 +58,14 @@ class TrafficTable:
         Capacity (``rta.max_tracks``).
     timeout_s : float
         Drop a track not heard for this long (vehicle clock).
+    own_icao : int or None
+        The own aircraft's ICAO address (``vehicle.icao``), whose reports are refused.
     """
 
-    def __init__(self, max_tracks: int, timeout_s: float) -> None:
+    def __init__(self, max_tracks: int, timeout_s: float, own_icao: int | None = None) -> None:
         self.max_tracks = max_tracks
         self.timeout_s = timeout_s
+        self.own_icao = own_icao
         self.origin: GeodeticOrigin | None = None
         self.rejected: Counter[str] = Counter()
         self.accepted = 0
@@ -76,13 +82,23 @@ class TrafficTable:
         return len(self._rows)
 
     def set_origin(self, origin: GeodeticOrigin | None) -> None:
-        """Use a (new) NED origin; tracks in the old frame are dropped.
+        """Use a (new) NED origin; the tracks held are carried into its frame.
 
-        None: no frame (an autopilot restarted); reports are refused as ``no_origin``
-        until the next origin.
+        An estimator that moves its origin in flight does not move the traffic: each
+        track's position goes to the new frame through its geodetic coordinates, so
+        the filter keeps protecting against it until its next report (dropping them
+        left a known intruder out of the filter for up to a report period). Velocities
+        keep their north-east-down components, as every report's are taken (relative
+        to north where the aircraft is). None: no frame (an autopilot restarted, and
+        with it the clock the tracks are stamped on): the tracks are dropped, and
+        reports are refused as ``no_origin`` until the next origin.
         """
-        if self.origin != origin:
+        if origin is None:
             self.clear()
+        elif self.origin is not None and origin != self.origin:
+            for row in range(len(self._rows)):
+                geodetic = self.origin.to_geodetic(self._position[row])
+                self._position[row] = origin.to_ned(*geodetic)
         self.origin = origin
 
     def clear(self) -> None:
@@ -127,6 +143,8 @@ class TrafficTable:
             return "invalid_flags"
         if msg.ICAO_address > 0xFFFFFF:
             return "bad_icao"
+        if msg.ICAO_address == self.own_icao:
+            return "own_aircraft"
         if abs(msg.lat) > 900_000_000 or abs(msg.lon) > 1_800_000_000:
             return "lat_lon_out_of_range"
         altitude = msg.altitude / 1000.0
