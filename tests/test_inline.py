@@ -76,6 +76,21 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
                         1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, *[0.0] * 6
                     )
                 )
+                mav = controller.ep.mav
+                for bypass in (  # each would steer the aircraft around the filter
+                    mav.command_int_encode(
+                        1, 1, 6, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0, *[0.0] * 4, 0, 0, 500.0
+                    ),
+                    mav.manual_setpoint_encode(0, 1.0, 1.0, 0.0, 1.0, 0, 0),
+                    mav.hil_actuator_controls_encode(0, [1.0] * 16, 0, 0),
+                    mav.set_gps_global_origin_encode(1, 0, 0, 0),
+                ):
+                    controller.ep.send(bypass)
+                controller.ep.send(
+                    mav.command_long_encode(
+                        1, 1, mavlink2.MAV_CMD_DO_CHANGE_SPEED, 0, 0, 20.0, -1, 0, 0, 0, 0
+                    )
+                )
                 controller.read(0.002)
 
             answers_before = len(autopilot.heard.of_type("SET_ATTITUDE_TARGET"))
@@ -97,6 +112,11 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
         assert (m.target_system, m.target_component, m.type_mask) == (1, 1, 128)
         assert m.body_roll_rate == pytest.approx(0.05) and m.body_pitch_rate == pytest.approx(0.02)
     assert not to_autopilot.of_type("SET_POSITION_TARGET_LOCAL_NED"), "an unfiltered setpoint"
+    for kind in ("MANUAL_SETPOINT", "HIL_ACTUATOR_CONTROLS", "SET_GPS_GLOBAL_ORIGIN"):
+        assert not to_autopilot.of_type(kind), kind
+    assert not to_autopilot.of_type("COMMAND_INT"), "a position target by command"
+    speed = [m for m in to_autopilot.of_type("COMMAND_LONG") if m.command == 178]
+    assert speed and _sources(speed) == {(1, 196)}, "other commands pass"
     forwarded = [m for m in to_autopilot.of_type("COMMAND_LONG") if m.param1 == 148]
     assert forwarded and _sources(forwarded) == {(1, 196)}, "passed on with the sender's ids"
     assert (1, 196) in _sources(to_autopilot.of_type("HEARTBEAT"))
@@ -108,8 +128,11 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
     assert "RTA refused SET_POSITION_TARGET_LOCAL_NED" in to_controller.texts()
     assert not to_controller.of_type("SET_ATTITUDE_TARGET"), "commands go to the autopilot only"
     assert not to_controller.of_type("COMMAND_LONG"), "the daemon's origin requests too"
+    denied = to_controller.of_type("COMMAND_ACK")
+    assert denied and _sources(denied) == {(1, 191)}
+    assert {(m.command, m.result) for m in denied} == {(192, mavlink2.MAV_RESULT_DENIED)}
 
-    assert stats.core["upstream_unfiltered_setpoint"] >= 40
+    assert stats.core["upstream_unfiltered_setpoint"] >= 5 * 40
     assert stats.core["upstream_wrong_target"] >= 40
     assert stats.core["setpoints_answered"] == len(commands)
     assert "inline: filtering SET_ATTITUDE_TARGET from udpin:127.0.0.1" in daemon.log_text()
@@ -250,9 +273,16 @@ class NominalController(threading.Thread):
                     self.heard_daemon.set()
                 if msg.get_type() == "ATTITUDE_TARGET" and source == (1, 1):
                     mav.set_attitude_target_send(
-                        round(time.monotonic() * 1000) % 2**32, 1, 1, msg.type_mask, msg.q,
-                        msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust,
-                    )  # fmt: skip
+                        round(time.monotonic() * 1000) % 2**32,
+                        1,
+                        1,
+                        msg.type_mask,
+                        msg.q,
+                        msg.body_roll_rate,
+                        msg.body_pitch_rate,
+                        msg.body_yaw_rate,
+                        msg.thrust,
+                    )
                     self.sent += 1
         except BaseException as exc:  # reported by stop()
             self.error = exc

@@ -77,14 +77,33 @@ _UNHEARD_WARN_AFTER_S = 3.0
 _UNHEARD_WARN_PERIOD_S = 10.0
 #: What the daemon says that the controller also hears in inline mode.
 _TO_CONTROLLER = frozenset({"HEARTBEAT", "STATUSTEXT", "NAMED_VALUE_INT"})
-#: Offboard setpoint and control messages that inline mode does not pass on.
+#: Offboard setpoint and control messages that inline mode does not pass on: the
+#: autopilot would fly them around the filter. SET_GPS_GLOBAL_ORIGIN would move the
+#: frame the filter's map and traffic are in, and every HIL_ message (simulated
+#: sensors and actuators, :data:`_SIMULATION_PREFIX`) is refused too.
 UNFILTERED_SETPOINTS = frozenset(
     {
         "SET_POSITION_TARGET_LOCAL_NED",
         "SET_POSITION_TARGET_GLOBAL_INT",
         "SET_ACTUATOR_CONTROL_TARGET",
         "MANUAL_CONTROL",
+        "MANUAL_SETPOINT",
         "RC_CHANNELS_OVERRIDE",
+        "SET_GPS_GLOBAL_ORIGIN",
+    }
+)
+_SIMULATION_PREFIX = "HIL_"
+#: Commands (COMMAND_LONG, COMMAND_INT) that inline mode does not pass on: position
+#: targets and actuator outputs the autopilot would fly without the filter. Mode
+#: changes, return-to-launch and landing pass: the operator must keep them.
+UNFILTERED_COMMANDS = frozenset(
+    {
+        mavlink2.MAV_CMD_DO_REPOSITION,
+        mavlink2.MAV_CMD_DO_ORBIT,
+        mavlink2.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+        mavlink2.MAV_CMD_DO_SET_SERVO,
+        mavlink2.MAV_CMD_DO_SET_ACTUATOR,
+        mavlink2.MAV_CMD_DO_MOTOR_TEST,
     }
 )
 
@@ -258,20 +277,38 @@ class RTADaemon:
         """One message from the offboard controller (inline mode)."""
         self._record(msg)
         kind = msg.get_type()
+        command = msg.command if kind in ("COMMAND_LONG", "COMMAND_INT") else None
         if kind == "SET_ATTITUDE_TARGET":
             self._reply(self.core.handle_upstream(msg), upstream.wait_ended_s)
-        elif kind in UNFILTERED_SETPOINTS:
-            self.core.count(
-                "upstream_unfiltered_setpoint",
-                f"{kind} from the controller not passed on: only SET_ATTITUDE_TARGET is filtered",
+        elif command in UNFILTERED_COMMANDS:
+            name = mavlink2.enums["MAV_CMD"][command].name.removeprefix("MAV_CMD_")
+            self._refuse_upstream(f"{kind} {name}")
+            # denied, so that the controller does not wait for an answer or resend
+            upstream.send(
+                self.link.mav.command_ack_encode(
+                    command,
+                    mavlink2.MAV_RESULT_DENIED,
+                    0,
+                    0,
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
+                )
             )
-            now = time.monotonic()
-            if now - self._last_unfiltered_report >= _UNFILTERED_REPORT_PERIOD_S:
-                self._last_unfiltered_report = now
-                text = f"RTA refused {kind}"
-                self._send(self.core.status(mavlink2.MAV_SEVERITY_WARNING, text))
+        elif kind in UNFILTERED_SETPOINTS or kind.startswith(_SIMULATION_PREFIX):
+            self._refuse_upstream(kind)
         else:
             self.link.forward(msg)
+
+    def _refuse_upstream(self, what: str) -> None:
+        """Count a controller message not passed on; report it at most every 2 s."""
+        self.core.count(
+            "upstream_unfiltered_setpoint",
+            f"{what} from the controller not passed on: only SET_ATTITUDE_TARGET is filtered",
+        )
+        now = time.monotonic()
+        if now - self._last_unfiltered_report >= _UNFILTERED_REPORT_PERIOD_S:
+            self._last_unfiltered_report = now
+            self._send(self.core.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA refused {what}"))
 
     def _reply(self, replies: list[mavlink2.MAVLink_message], started_s: float) -> None:
         """Send the core's replies; a command ends the answer time begun at ``started_s``."""
