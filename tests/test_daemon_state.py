@@ -928,6 +928,30 @@ def test_each_unusable_setpoint_says_why_in_full(field, value, text):
     assert report.text == text, "whole: a STATUSTEXT holds 50 bytes"
 
 
+@pytest.mark.parametrize(
+    ("type_mask", "yaw_rate", "expected_reference"),
+    [(0, 0.2, 0.2), (4, 0.2, 0.0), (4, math.nan, 0.0), (4 | 128, 3.0, 0.0)],
+)
+def test_a_yaw_rate_flagged_ignored_is_not_taken_as_the_desired_yaw_rate(
+    type_mask, yaw_rate, expected_reference
+):
+    """With ``ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE`` (4) the message carries no
+    ``R_d``: the seed's backstepping then tracks the aircraft's present coordinated yaw
+    rate (wings level here: 0), and a NaN in the ignored field is not a fault."""
+    mission = load_mission(MISSION_PATH)
+    mission = mission.model_copy(
+        update={"rta": mission.rta.model_copy(update={"filter": "c3bf-backstep-nominal"})}
+    )
+    core = RTACore(mission)
+    for msg in [*origin_messages(), *state(1000)]:
+        core.handle(msg)
+    core.handle(adsb([0, 300, -150], [0, -25.0, 0], ORIGIN))  # something to backstep from
+    msg = telemetry.attitude_target(ENCODER, 1000, np.zeros(7), np.zeros(3), 0.0, THRUST_MAP)
+    msg.type_mask, msg.body_yaw_rate = type_mask, yaw_rate
+    assert kinds(core.handle(over_the_wire(msg)))[0] == "SET_ATTITUDE_TARGET"
+    assert core.last_answer.result.yaw_rate_ref_radps == pytest.approx(expected_reference)
+
+
 def test_a_setpoint_overtaken_by_a_newer_one_is_not_answered():
     """A reordered older ATTITUDE_TARGET would reach the autopilot after the newer one's
     answer and replace it; one stamped the same is a retransmission and is answered."""

@@ -5,7 +5,11 @@ the daemon answers it (:class:`AutopilotSetpoints`). In inline mode (the daemon
 between an offboard controller and the autopilot, ``rta daemon --upstream URL``)
 the controller's SET_ATTITUDE_TARGET is the setpoint (:class:`ControllerSetpoints`).
 Both messages carry the same fields with the same type-mask bits, so both are
-checked alike.
+checked alike. A setpoint without roll or pitch rate or thrust (their ignore bits) is
+refused: the filter needs all three. One whose yaw rate is flagged ignored
+(``ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE``) carries no desired yaw rate
+``R_d``; the core then takes the aircraft's present coordinated yaw rate (no wish
+to change the turn), and a non-finite ignored yaw rate is not a fault.
 """
 
 import math
@@ -25,6 +29,7 @@ _RATES_AND_THRUST = (
     | mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
     | mavlink2.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE
 )
+_YAW_RATE = mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
 
 
 @dataclass(frozen=True)
@@ -38,13 +43,14 @@ class DesiredSetpoint:
         the controller's own for an inline SET_ATTITUDE_TARGET).
     u_des : numpy.ndarray, shape (3,)
         ``[A_T, P, Q]`` (m/s^2, rad/s, rad/s).
-    yaw_rate_radps : float
-        The nominal controller's desired yaw rate ``R_d``.
+    yaw_rate_radps : float or None
+        The nominal controller's desired yaw rate ``R_d`` (rad/s); None when the
+        message flags it ignored.
     """
 
     time_boot_ms: int
     u_des: np.ndarray
-    yaw_rate_radps: float
+    yaw_rate_radps: float | None
 
 
 class SetpointSource(Protocol):
@@ -84,7 +90,8 @@ class AutopilotSetpoints:
         u_des = np.array(
             [self.thrust_map.accel_from_thrust(msg.thrust), msg.body_roll_rate, msg.body_pitch_rate]
         )
-        return DesiredSetpoint(msg.time_boot_ms, u_des, float(msg.body_yaw_rate))
+        yaw_rate = None if msg.type_mask & _YAW_RATE else float(msg.body_yaw_rate)
+        return DesiredSetpoint(msg.time_boot_ms, u_des, yaw_rate)
 
 
 class ControllerSetpoints(AutopilotSetpoints):
@@ -97,8 +104,11 @@ def _refusal(msg: mavlink2.MAVLink_message) -> str | None:
     """Why an ATTITUDE_TARGET or SET_ATTITUDE_TARGET cannot be filtered, or None."""
     if msg.type_mask & _RATES_AND_THRUST:
         return "setpoint_without_rates"
-    values = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust)
-    if not all(math.isfinite(v) for v in values):
+    values = (msg.body_roll_rate, msg.body_pitch_rate, msg.thrust)
+    yaw_rate_used = not msg.type_mask & _YAW_RATE
+    if not all(math.isfinite(v) for v in values) or (
+        yaw_rate_used and not math.isfinite(msg.body_yaw_rate)
+    ):
         return "setpoint_non_finite"
     if not 0.0 <= msg.thrust <= 1.0:
         return "setpoint_thrust_out_of_range"
