@@ -220,6 +220,10 @@ def test_a_set_of_objects_gives_each_object_its_own_row(family):
                 assert joint.Lf_h == pytest.approx(single.Lf_h, rel=1e-12, abs=1e-9)
                 np.testing.assert_allclose(joint.Lg_h, single.Lg_h, rtol=1e-12, atol=1e-9)
         assert dynamic[len(objects) - 4].violated and dynamic[len(objects) - 1].violated
+        # the objects come soonest in reach first: the first is relaxed least
+        expected = [1.0] + [0.1] * (len(objects) - 1)
+        np.testing.assert_array_equal(dynamic.priority, expected)
+        np.testing.assert_array_equal(kinematic.priority, expected)
 
 
 @pytest.mark.parametrize("family", FAMILIES)

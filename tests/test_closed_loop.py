@@ -19,7 +19,7 @@ import pytest
 from fixedwing.mission import Mission, load_mission
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
-from tests.support.missions import formation_inside_mission
+from tests.support.missions import formation_inside_mission, tower_slalom_mission
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
 SINGLE_OBJECT = [p for p in CONFIGS if "tower" not in p.stem and "multi" not in p.stem]
@@ -182,6 +182,22 @@ def test_an_aircraft_inside_a_collision_sphere_leaves_it(filter_name):
     assert separation[t_s.searchsorted(6.0)] > 16.5
     assert separation[-1] > 28.0
     assert outcome.result["intervention_s"] > 5.0
+
+
+@pytest.mark.parametrize("offset_m", [5.0, 10.0])
+@pytest.mark.parametrize("filter_name", ["c3bf-backstep", "molnar"])
+def test_towers_that_ask_for_opposite_turns_are_passed_one_after_the_other(filter_name, offset_m):
+    """Two towers 250 m apart, one north and one south of the path: the sooner one's row
+    is relaxed least, so the filter commits to a side. With equal priorities,
+    ``c3bf-backstep`` turned one way and the other at almost every step (about 1100
+    infeasible steps) and flew into the first tower (offset 5 m) or 0.6 m from it (10 m)."""
+    mission = tower_slalom_mission(offset_m).with_filter(filter_name)
+    result = simulate(mission).result
+    margin = mission.rta.margin_m
+    assert result["collision"] is False
+    assert result["min_clearance_m"] > margin - 0.1
+    assert result["infeasible_steps"] < 100
+    assert result["control_effort"] < 30.0
 
 
 @pytest.mark.parametrize("filter_name", ["c3bf", "c3bf-backstep", "molnar"])

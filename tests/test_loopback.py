@@ -17,7 +17,7 @@ from rta.cli import main
 from rta.loopback import run_loopback
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
-from tests.support.missions import formation_inside_mission
+from tests.support.missions import formation_inside_mission, tower_slalom_mission
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SEED = sorted(CONFIGS.glob("seed-*-170.yaml"))
@@ -138,3 +138,17 @@ def test_over_udp_an_aircraft_inside_a_collision_sphere_leaves_it(tmp_path):
         expected["max_path_deviation_m"], rel=0.05, abs=0.5
     )
     assert result["max_path_deviation_m"] > 10.0  # it moved away from the wingman
+
+
+def test_towers_asking_for_opposite_turns_over_udp(tmp_path):
+    """The in-process slalom test's flight as two processes: cleared, as ``rta sim`` flies it."""
+    mission = tower_slalom_mission().with_filter("c3bf-backstep")
+    result = run_loopback(mission, tmp_path).result
+    expected = simulate(mission).result
+    assert result["collision"] is False
+    assert result["min_clearance_m"] > mission.rta.margin_m - 0.1
+    assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
+    assert result["infeasible_steps"] == expected["infeasible_steps"]
+    assert result["max_path_deviation_m"] == pytest.approx(
+        expected["max_path_deviation_m"], rel=0.05, abs=0.5
+    )

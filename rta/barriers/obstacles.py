@@ -8,6 +8,17 @@ and :meth:`ObstacleEvaluation.kinematic` in ``w = [A_T, Q, R]`` through
 ``v' = M(x) w``, which the backstepping filters use to find a safe yaw rate
 (formulas in :mod:`rta.barriers.relative`). One evaluation serves both, so the
 relative motion and the barrier are computed once per step.
+
+The objects come soonest in reach first (:func:`rta.filter.nearby.select_nearby`).
+The first object's rows have priority 1 (the multiplier of their slack weight), the
+others' :data:`LATER_OBJECT_PRIORITY`: when the rows cannot all hold, the object
+soonest in reach is relaxed least. With equal priorities, two objects that ask for
+opposite turns (towers on either side of the path, 250 m apart) had equal say: the
+compromise flipped side at almost every step, and ``c3bf-backstep`` flew between
+them into the first. With the soonest object first, the filter commits to clearing
+it, then deals with the next. Feasible rows hold whatever their priority; a lower
+one (0.01 was tried) lets a binding row give way by more than the infeasibility
+threshold, and ``molnar`` then reported many more infeasible steps.
 """
 
 from abc import ABC, abstractmethod
@@ -18,10 +29,25 @@ import numpy as np
 from rta.barriers.base import AircraftKinematics, RowBlock
 from rta.barriers.relative import ObjectSet, RelativeMotion, relative_motion, row_dot
 
-__all__ = ["BarrierValue", "ObstacleFamily", "ObstacleEvaluation"]
+__all__ = [
+    "BarrierValue",
+    "LATER_OBJECT_PRIORITY",
+    "ObstacleFamily",
+    "ObstacleEvaluation",
+    "imminence_priority",
+]
 
 #: ``h`` (K,), ``dh/dp`` (K, k), ``dh/dv`` (K, k) and ``inside`` (K,) of a family's formula.
 BarrierValue = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+#: Priority of every object's rows but the first's (module docstring).
+LATER_OBJECT_PRIORITY = 0.1
+
+
+def imminence_priority(count: int) -> np.ndarray:
+    """Row priorities of ``count`` objects ordered soonest in reach first, shape (count,)."""
+    priority = np.full(count, LATER_OBJECT_PRIORITY)
+    priority[:1] = 1.0
+    return priority
 
 
 @dataclass(frozen=True)
@@ -57,7 +83,7 @@ class ObstacleEvaluation:
             self.h,
             row_dot(self.dh_dp, m.v) + self.dh_dv @ m.dv_drift,
             self.dh_dv @ m.dv_du,
-            np.ones(len(self.h)),
+            imminence_priority(len(self.h)),
             self.inside,
         )
 
@@ -69,7 +95,7 @@ class ObstacleEvaluation:
             self.h,
             row_dot(self.dh_dp, m.v),
             self.dh_dv @ m.dv_dw,
-            np.ones(len(self.h)),
+            imminence_priority(len(self.h)),
             self.inside,
         )
 
@@ -90,7 +116,7 @@ class ObstacleFamily(ABC):
         """
 
     def evaluate(self, aircraft: AircraftKinematics, objects: ObjectSet) -> ObstacleEvaluation:
-        """The barrier on every object of ``objects``."""
+        """The barrier on every object of ``objects``, given soonest in reach first."""
         motion = relative_motion(aircraft, objects)
         h, dh_dp, dh_dv, inside = self.value(
             motion.p, motion.v, objects.radius_m, motion.horizontal

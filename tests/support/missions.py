@@ -11,14 +11,28 @@ whole flight.
   fly parallel to the path 20-80 km to either side: always far away, always
   reported. ``rta.max_tracks`` below the number of tracks keeps the table at its bound.
 - :func:`formation_inside_mission`: the UAV with a wingman inside its collision sphere.
+- :func:`tower_slalom_mission`: two towers 250 m apart, one just north of the path and
+  the next just south, so they ask for opposite turns.
 """
 
 import random
 from pathlib import Path
 
-from fixedwing.mission import Mission, TrafficAircraft, load_mission, parse_mission
+from fixedwing.mission import (
+    CylinderObstacle,
+    Mission,
+    TrafficAircraft,
+    load_mission,
+    parse_mission,
+)
 
-__all__ = ["SEED_CROSSING", "formation_inside_mission", "fuzz_mission", "soak_mission"]
+__all__ = [
+    "SEED_CROSSING",
+    "formation_inside_mission",
+    "fuzz_mission",
+    "soak_mission",
+    "tower_slalom_mission",
+]
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SEED_CROSSING = CONFIGS / "seed-crossing-170.yaml"
@@ -138,6 +152,27 @@ def formation_inside_mission(abeam_m: float = 10.0, duration_s: float = 20.0) ->
             "name": "formation-inside",
             "obstacles": [],
             "traffic": [wingman],
+            "sim": base.sim.model_copy(update={"duration_s": duration_s}),
+        }
+    )
+
+
+def tower_slalom_mission(offset_m: float = 5.0, duration_s: float = 45.0) -> Mission:
+    """``uav-tower-25`` with two towers instead of one: ``offset_m`` north of the path at
+    500 m east, ``offset_m`` south at 750 m east (above the ceiling: passed sideways only).
+
+    Each is closest to the path on its own side, so their cones ask for opposite turns
+    while both are in reach.
+    """
+    base = load_mission(CONFIGS / "uav-tower-25.yaml")
+    towers = [
+        CylinderObstacle(kind="cylinder", center_ne_m=(north, east), radius_m=10.0, top_m=500.0)
+        for north, east in ((offset_m, 500.0), (-offset_m, 750.0))
+    ]
+    return base.model_copy(
+        update={
+            "name": "tower-slalom",
+            "obstacles": towers,
             "sim": base.sim.model_copy(update={"duration_s": duration_s}),
         }
     )
