@@ -232,6 +232,8 @@ def test_tracks_stay_right_through_a_long_mix_of_reports_expiries_and_evictions(
     table = table_at(origin, max_tracks=6, timeout_s=timeout_s)
     rng = np.random.default_rng(11)
     last: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}  # icao -> (stamp, p, v)
+    starts = [np.array([*rng.uniform(-3_000.0, 3_000.0, 2), -150.0]) for _ in range(12)]
+    velocities = [np.array([*rng.uniform(-30.0, 30.0, 2), 0.0]) for _ in range(12)]
     t_s = 0.0
     expiries = 0
     for _ in range(2_000):
@@ -244,9 +246,11 @@ def test_tracks_stay_right_through_a_long_mix_of_reports_expiries_and_evictions(
                 del last[icao]
             expiries += len(stale)
             continue
-        icao = ICAO + int(rng.integers(0, 12))
-        position = np.array([*rng.uniform(-3_000.0, 3_000.0, 2), -150.0])
-        velocity = np.array([*rng.uniform(-30.0, 30.0, 2), 0.0])
+        index = int(rng.integers(0, 12))
+        icao = ICAO + index
+        # each address is one aircraft, reported with up to 50 m of error
+        velocity = velocities[index]
+        position = starts[index] + t_s * velocity + np.array([*rng.uniform(-50, 50, 2), 0.0])
         msg = adsb(position, velocity, origin, icao=icao)
         newcomer_to_a_full_table = icao not in last and len(last) == 6
         reason = table.offer(msg, t_s, own)
@@ -273,6 +277,7 @@ def test_tracks_stay_right_through_a_long_mix_of_reports_expiries_and_evictions(
     # every path was taken: expiries, evictions of the farthest, refusals of a full table
     assert expiries > 0
     assert table.rejected["evicted_far_track"] > 0 and table.rejected["table_full"] > 0
+    assert table.degraded["two_positions"] == 0, "each address flies as one aircraft"
 
 
 def only_row(table, icao, t_s):
@@ -527,6 +532,57 @@ def test_the_own_aircrafts_adsb_reports_are_ignored(own_icao):
         assert not core.last_answer.result.intervened
         assert core.handle(adsb([0, 300, -150], [0, -25.0, 0], ORIGIN)) == []
         assert len(core.traffic) == 1, "other aircraft are kept"
+
+
+@pytest.mark.parametrize("far_last", [True, False])
+def test_one_address_at_two_places_keeps_both(far_last):
+    """Two aircraft report one ICAO address, one on a collision course and one 5.8 km
+    away, every half second in either order: both positions are kept and the intruder
+    is filtered against. Before, the last report won, and with the far one last the
+    intruder was never in the filter."""
+    core = ready_core(t_ms=1000)
+    near = ([0, 400, -150], [0, -25.0, 0])
+    far = ([5800, 0, -150], [0, 0, 0])
+    reports = []
+    for step in range(6):
+        t_ms = 1000 + 500 * step
+        for msg in state(t_ms):
+            core.handle(msg)
+        n_t = (near[0][0], near[0][1] - 25.0 * 0.5 * step, near[0][2])
+        batch = [adsb(n_t, near[1], ORIGIN), adsb(far[0], far[1], ORIGIN)]
+        for msg in batch if far_last else batch[::-1]:
+            reports += [m.text for m in core.handle(msg) if m.get_type() == "STATUSTEXT"]
+        core.handle(setpoint(t_ms))
+        assert core.last_answer.result.intervened, f"the intruder is filtered at {t_ms} ms"
+    assert len(core.traffic) == 2
+    names = {row.name for row in core.last_answer.result.rows}
+    assert {"c3bf:icao-B20001", "c3bf:icao-B20001-2"} & names
+    assert core.summary()["adsb_two_positions"] == 1
+    assert reports == ["RTA ADS-B B20001 at two places: both kept"]
+
+
+def test_a_second_position_that_is_not_heard_again_expires():
+    table = table_at(ORIGIN, timeout_s=5.0)
+    assert table.offer(adsb([0, 400, -150], [0, -25.0, 0], ORIGIN), 0.0, None) is None
+    for t_s in np.arange(0.5, 8.0, 0.5):  # from now on only the far position is reported
+        assert table.offer(adsb([5800, 0, -150], [0, 0, 0], ORIGIN), float(t_s), None) is None
+        table.expire(float(t_s))
+    snapshot = table.snapshot(7.5)
+    assert snapshot.icao.tolist() == [ICAO]
+    np.testing.assert_allclose(snapshot.position_ned_m[0], [5800, 0, -150], atol=0.1)
+
+
+def test_a_track_that_moves_as_aircraft_do_stays_one_track():
+    """Reports that a turning, accelerating aircraft can make stay one track."""
+    table = table_at(ORIGIN)
+    t_s = 0.0
+    position, velocity = np.array([0.0, 2000.0, -300.0]), np.array([0.0, -60.0, 0.0])
+    for _ in range(20):
+        assert table.offer(adsb(position, velocity, ORIGIN), t_s, None) is None
+        velocity = velocity + np.array([15.0, 0.0, 0.0])  # a hard turn: 15 m/s^2
+        position = position + velocity
+        t_s += 1.0
+    assert len(table) == 1 and table.degraded["two_positions"] == 0
 
 
 def test_the_core_drops_traffic_when_the_autopilot_reboots():

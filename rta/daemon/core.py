@@ -264,6 +264,7 @@ class RTACore:
             return []
         now = self.own.latest_vehicle_time_s
         evicted = self.traffic.rejected["evicted_far_track"]
+        doubled = self.traffic.degraded["two_positions"]
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
@@ -276,6 +277,11 @@ class RTACore:
                 "tracks_evicted",
                 f"traffic table full: its farthest track made room for {msg.ICAO_address:06X}",
             )
+        if self.traffic.degraded["two_positions"] > doubled and math.isfinite(now):
+            text = f"RTA ADS-B {msg.ICAO_address:06X} at two places: both kept"
+            self._rate_limited.warning("adsb_two_positions", "%s", text)
+            if self._report_due("adsb_two_positions", round(now * 1000.0)):
+                return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
         return []
 
     def _set_origin(self, msg: mavlink2.MAVLink_message) -> None:

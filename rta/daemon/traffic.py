@@ -23,6 +23,15 @@ metres (about 8 m per hPa of error in the pressure reference, plus the temperatu
 departure from the standard atmosphere); nothing on the link gives the correction,
 so it is used as it is and counted as ``pressure_altitude``.
 
+Two aircraft may report one address (a transponder left at its factory address, or
+a forged report): a report further from the address's track than any aircraft could
+have gone since (:meth:`TrafficTable._fits`) is not taken as that aircraft moving. The
+track is kept as the address's second position (key with :data:`SECOND_POSITION` set,
+named ``icao-A1B2C3-2``) and the report becomes the first; after that each report
+refreshes whichever of the two it fits. Counted as ``two_positions``. Before, the last
+report won, and a far report after each true one kept a real intruder out of the
+filter.
+
 Storage is a fixed set of NumPy arrays of ``rta.max_tracks`` rows, so memory is
 bounded. The live tracks are kept in the first rows (a track that goes is replaced
 by the last one), so a snapshot and the expiry work on the tracks held, not on the
@@ -41,9 +50,14 @@ from fixedwing.plausible import (
     ADSB_MAX_HORIZONTAL_MPS,
     ADSB_MAX_VERTICAL_MPS,
 )
-from rta.filter.nearby import TrafficSnapshot
+from rta.filter.nearby import SECOND_POSITION, TrafficSnapshot
 
 __all__ = ["TrafficTable"]
+
+#: Largest position error of one report (m): beyond it plus manoeuvres, another aircraft.
+_REPORT_ERROR_M = 1000.0
+#: Largest acceleration of a tracked aircraft away from its reported velocity (m/s^2).
+_MAX_ACCELERATION_MPS2 = 50.0
 
 _NEEDED = mavlink2.ADSB_FLAGS_VALID_COORDS | mavlink2.ADSB_FLAGS_VALID_ALTITUDE
 _HORIZONTAL = mavlink2.ADSB_FLAGS_VALID_HEADING | mavlink2.ADSB_FLAGS_VALID_VELOCITY
@@ -123,20 +137,55 @@ class TrafficTable:
         velocity = self._velocity_of(msg)
         if msg.altitude_type != mavlink2.ADSB_ALTITUDE_TYPE_GEOMETRIC:
             self.degraded["pressure_altitude"] += 1
-        row = self._rows.get(msg.ICAO_address)
+        key = self._key_of(msg.ICAO_address, position, stamp)
+        row = self._rows.get(key)
         if row is None:
             row = self._new_row(position, own_position_ned_m, t_s)
             if row is None:
                 self.rejected["table_full"] += 1
                 return "table_full"
-            self._rows[msg.ICAO_address] = row
-            self._icao[row] = msg.ICAO_address
+            self._rows[key] = row
+            self._icao[row] = key
             self.peak = max(self.peak, len(self._rows))
         self._position[row] = position
         self._velocity[row] = velocity
         self._stamp[row] = stamp
         self.accepted += 1
         return None
+
+    def _key_of(self, icao: int, position: np.ndarray, stamp: float) -> int:
+        """The track a report of ``icao`` at ``position`` (m, NED) and time ``stamp`` is for.
+
+        The address's first track if it fits, else its second if that fits; a report
+        that fits neither becomes the first, and the first it replaces is kept as the
+        second (a second it replaces is dropped).
+        """
+        first = self._rows.get(icao)
+        if first is None or self._fits(first, position, stamp):
+            return icao
+        second = icao | SECOND_POSITION
+        held = self._rows.get(second)
+        if held is not None and self._fits(held, position, stamp):
+            return second
+        if held is not None:
+            self._drop(second)
+            first = self._rows[icao]  # dropping may move the first track's row
+        self.degraded["two_positions"] += 1
+        del self._rows[icao]
+        self._rows[second] = first
+        self._icao[first] = second
+        return icao
+
+    def _fits(self, row: int, position: np.ndarray, stamp: float) -> bool:
+        """Whether a report at ``position`` and ``stamp`` can be the track of ``row``.
+
+        On floats: this runs for every report of a held address.
+        """
+        dt = stamp - float(self._stamp[row])
+        held = zip(self._position[row].tolist(), self._velocity[row].tolist(), strict=True)
+        predicted = [p + dt * v for p, v in held]
+        allowed = _REPORT_ERROR_M + 0.5 * _MAX_ACCELERATION_MPS2 * dt * dt
+        return math.dist(position.tolist(), predicted) <= allowed
 
     def _check(self, msg: mavlink2.MAVLink_message) -> str | None:
         if msg.flags & _NEEDED != _NEEDED:
@@ -200,11 +249,15 @@ class TrafficTable:
         live = len(self._rows)
         stale = np.flatnonzero(t_s - self._stamp[:live] > self.timeout_s)
         for row in stale[::-1].tolist():  # from the last row: a moved row is never stale
-            del self._rows[int(self._icao[row])]
-            last = len(self._rows)
-            if row != last:
-                self._move(last, row)
+            self._drop(int(self._icao[row]))
         return len(stale)
+
+    def _drop(self, key: int) -> None:
+        """Forget the track ``key``; the last row's track takes its row."""
+        row = self._rows.pop(key)
+        last = len(self._rows)
+        if row != last:
+            self._move(last, row)
 
     def _move(self, source: int, target: int) -> None:
         """Put the track of row ``source`` into row ``target``."""

@@ -26,11 +26,20 @@ import numpy as np
 from rta.barriers.base import AircraftKinematics
 from rta.barriers.relative import ObjectSet, relative_motion, row_dot
 
-__all__ = ["EXPANDED_SCAN_MIN_ROWS", "TrafficSnapshot", "Selection", "select_nearby"]
+__all__ = [
+    "EXPANDED_SCAN_MIN_ROWS",
+    "SECOND_POSITION",
+    "TrafficSnapshot",
+    "Selection",
+    "select_nearby",
+    "track_name",
+]
 
 _MIN_CLOSING_MPS = 1e-6
 #: Table size from which :func:`select_nearby` expands the squared distances.
 EXPANDED_SCAN_MIN_ROWS = 600
+#: Bit of a track key above the 24-bit address: the address's second position.
+SECOND_POSITION = 1 << 24
 _NOTHING = ObjectSet.of([])
 
 
@@ -41,7 +50,8 @@ class TrafficSnapshot:
     Attributes
     ----------
     icao : numpy.ndarray, shape (N,), int
-        24-bit ICAO addresses.
+        24-bit ICAO addresses; with bit 24 (:data:`SECOND_POSITION`) set, the second
+        position held for that address (two aircraft reporting one address).
     position_ned_m : numpy.ndarray, shape (N, 3)
     velocity_ned_mps : numpy.ndarray, shape (N, 3)
     """
@@ -96,7 +106,7 @@ def select_nearby(
             reaches.append(reach)
             sets.append(
                 ObjectSet.spheres(
-                    tuple(f"icao-{icao:06X}" for icao in traffic.icao[near].tolist()),
+                    tuple(track_name(icao) for icao in traffic.icao[near].tolist()),
                     traffic.position_ned_m[near],
                     traffic.velocity_ned_mps[near],
                     np.full(len(near), traffic_radius_m),
@@ -118,6 +128,13 @@ def select_nearby(
         return Selection(objects=candidates, dropped=0)
     order = np.argsort(reach, kind="stable")[:limit]
     return Selection(objects=candidates.take(order), dropped=max(len(reach) - limit, 0))
+
+
+def track_name(key: int) -> str:
+    """``icao-A1B2C3`` for a track, ``icao-A1B2C3-2`` for the address's second position."""
+    if key & SECOND_POSITION:
+        return f"icao-{key & (SECOND_POSITION - 1):06X}-2"
+    return f"icao-{key:06X}"
 
 
 def _squared_distances(rows: np.ndarray, point: np.ndarray) -> np.ndarray:
