@@ -380,6 +380,12 @@ class RTA(_Section):
     altitude_lookahead_s: Lookahead = Field(
         10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
     )
+    attitude_gamma: Annotated[Positive, Field(le=1000.0)] = Field(
+        5.0,
+        description="class-K gain of the bank and pitch limit rows (1/s): the aircraft may "
+        "roll or pitch towards a limit at up to this times the angle left per second (at 1, "
+        "a roll-in from wings level is held to the bank limit per second)",
+    )
     max_tracks: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=100_000)] = Field(
         1000, description="capacity of the traffic table"
     )

@@ -372,6 +372,7 @@ ENVELOPE = FlightEnvelope(
     pitch_rad=math.radians(30),
     altitude_m=(100.0, 6000.0),
     altitude_lookahead_s=10.0,
+    attitude_gamma=5.0,
 )
 
 

@@ -656,9 +656,9 @@ MISSION_PATH = CONFIGS / "uav-oncoming-25.yaml"
 THRUST_MAP = ThrustMap(0.45, -3.0, 3.0)
 
 
-def state(t_ms):
+def state(t_ms, roll_rad=0.0):
     """The autopilot's state telemetry for the initial state of the mission, parsed back."""
-    x = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0])
+    x = np.array([0.0, 0.0, -150.0, roll_rad, 0.0, math.pi / 2, 25.0])
     return [
         over_the_wire(m)
         for m in telemetry.state_messages(ENCODER, t_ms, x, np.zeros(3), 0.45, ORIGIN)
@@ -862,9 +862,9 @@ def test_an_eviction_from_a_full_table_is_counted_and_reported():
 def test_an_intervention_that_toggles_every_setpoint_is_reported_once_per_two_seconds():
     core = ready_core()
     statustexts = 0
-    for k in range(200):  # 4 s at 50 Hz; the bank row cuts P = 1 rad/s, P = 0 passes
+    for k in range(200):  # 4 s at 50 Hz; banked 40 of 45 deg, the bank row cuts P = 1 rad/s
         t_ms = 1000 + 20 * k
-        for msg in state(t_ms):
+        for msg in state(t_ms, roll_rad=math.radians(40.0)):
             core.handle(msg)
         replies = core.handle(setpoint(t_ms, (0.0, 1.0 if k % 2 else 0.0, 0.0)))
         statustexts += sum(m.get_type() == "STATUSTEXT" for m in replies)

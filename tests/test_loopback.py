@@ -152,3 +152,24 @@ def test_towers_asking_for_opposite_turns_over_udp(tmp_path):
     assert result["max_path_deviation_m"] == pytest.approx(
         expected["max_path_deviation_m"], rel=0.05, abs=0.5
     )
+
+
+def test_a_waypoint_turn_with_nothing_near_is_not_filtered_over_udp(tmp_path):
+    """The in-process turn test's flight as two processes: no intervention at the turn."""
+    mission = load_mission(CONFIGS / "uav-static-25.yaml")
+    plan = mission.mission.model_copy(
+        update={"waypoints_ned_m": [(0, 0, -150), (0, 500, -150), (-2000, 500, -150)]}
+    )
+    mission = mission.model_copy(
+        update={
+            "obstacles": [],
+            "mission": plan,
+            "sim": mission.sim.model_copy(update={"duration_s": 35.0}),
+        }
+    ).with_filter("c3bf-backstep")
+    result = run_loopback(mission, tmp_path).result
+    assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
+    assert result["intervention_s"] == 0.0
+    assert result["max_path_deviation_m"] == pytest.approx(
+        simulate(mission).result["max_path_deviation_m"], rel=0.05, abs=0.5
+    )

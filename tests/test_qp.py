@@ -182,6 +182,30 @@ def test_hostile_numbers_never_leave_the_box(bad):
         assert step.intervened
 
 
+def test_a_class_k_gain_per_row_is_each_rows_own():
+    """``gamma`` per row: each row holds with its own gain, and one gain for all rows
+    is the scalar case. A row that cannot be evaluated drops out with its gain."""
+    # A_T >= -gamma_i * h_i for two rows: h = 1 and 2, gains 4 and 1 -> A_T >= -2 binds
+    rows = RowBlock.from_rows(
+        [BarrierRow("fast", 1.0, 0.0, np.array([1.0, 0, 0])),
+         BarrierRow("slow", 2.0, 0.0, np.array([1.0, 0, 0]))]
+    )  # fmt: skip
+    u_des = np.array([-5.0, 0.0, 0.0])
+    args = (U_MIN, U_MAX, np.ones(3), RHO)
+    step = solve_cbf_qp(PiqpDense(), rows, u_des, *args, np.array([4.0, 1.0]))
+    assert step.u[0] == pytest.approx(-2.0, abs=1e-4)
+    assert step.binding.tolist() == [False, True]
+    same = solve_cbf_qp(PiqpDense(), rows, u_des, *args, np.array([3.0, 3.0]))
+    scalar = solve_cbf_qp(PiqpDense(), rows, u_des, *args, 3.0)
+    np.testing.assert_allclose(same.u, scalar.u, atol=1e-9)
+    assert same.u[0] == pytest.approx(-3.0, abs=1e-4)
+    broken = RowBlock.from_rows(
+        [BarrierRow("nan", float("nan"), 0.0, np.array([1.0, 0, 0])), rows[1]]
+    )
+    step = solve_cbf_qp(PiqpDense(), broken, u_des, *args, np.array([100.0, 1.0]))
+    assert step.status == "fallback" and step.u[0] == pytest.approx(-2.0, abs=1e-3)
+
+
 def test_a_non_finite_desired_input_counts_as_an_intervention_even_when_the_rows_pass():
     row = BarrierRow("far", 1e3, 0.0, np.array([1.0, 0.0, 0.0]))
     u_des = np.array([np.nan, 0.0, 0.0])

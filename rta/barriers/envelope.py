@@ -13,6 +13,13 @@ One row per limit, each relative degree one in ``u = [A_T, P, Q]``:
 The envelope is the aircraft's own limit of controlled flight, so its rows carry
 :data:`ENVELOPE_PRIORITY`: when the rows cannot all hold, the filter relaxes an
 obstacle row before it stalls, over-banks or over-pitches the aircraft.
+
+The bank and pitch rows have their own class-K gain, ``rta.attitude_gamma``
+(:meth:`FlightEnvelope.row_gammas`): an autopilot rolls into a turn at its roll-rate
+limit and levels the bank off itself, and with the obstacles' ``gamma = 1`` the bank
+row held every roll-in from wings level to the bank limit per second (45 deg/s
+against 60), so every filter intervened at every waypoint turn with nothing near.
+Speed and altitude rows keep ``gamma``: there a slow approach to the limit is wanted.
 """
 
 import math
@@ -41,6 +48,8 @@ class FlightEnvelope:
         Floor and ceiling, metres above the origin.
     altitude_lookahead_s : float
         ``T`` of the altitude rows (s).
+    attitude_gamma : float
+        Class-K gain of the bank and pitch rows (1/s).
     """
 
     speed_mps: tuple[float, float]
@@ -48,6 +57,16 @@ class FlightEnvelope:
     pitch_rad: float
     altitude_m: tuple[float, float]
     altitude_lookahead_s: float
+    attitude_gamma: float
+
+    def row_gammas(self, gamma: float) -> np.ndarray:
+        """Class-K gain of each row of :func:`envelope_rows` (1/s), shape (8,).
+
+        ``gamma`` for the speed and altitude rows, :attr:`attitude_gamma` for the bank
+        and pitch rows.
+        """
+        a = self.attitude_gamma
+        return np.array([gamma, gamma, a, a, a, a, gamma, gamma])
 
 
 ENVELOPE_ROW_NAMES = (

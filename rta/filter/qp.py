@@ -77,7 +77,7 @@ def build_qp(
     u_max: np.ndarray,
     weights: np.ndarray,
     slack_weight: float,
-    gamma: float,
+    gamma: float | np.ndarray,
 ) -> QPProblem:
     """Assemble the CBF-QP for the given rows (see the module docstring).
 
@@ -93,8 +93,8 @@ def build_qp(
         Diagonal of ``W``.
     slack_weight : float
         ``rho``, multiplied by each row's priority.
-    gamma : float
-        Class-K gain, ``alpha(h) = gamma h`` (1/s).
+    gamma : float or numpy.ndarray, shape (m,)
+        Class-K gain, ``alpha(h) = gamma h`` (1/s), for every row or per row.
     """
     problem = empty_qp(len(block))
     fill_qp(
@@ -164,8 +164,11 @@ def clip_to_box(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(u, lo), hi)
 
 
-def row_residuals(block: RowBlock, u: np.ndarray, gamma: float) -> np.ndarray:
-    """``L_f h + L_g h u + gamma h`` for each row (units of each ``h`` per second)."""
+def row_residuals(block: RowBlock, u: np.ndarray, gamma: float | np.ndarray) -> np.ndarray:
+    """``L_f h + L_g h u + gamma h`` for each row (units of each ``h`` per second).
+
+    ``gamma`` (1/s): one for every row, or one per row (shape (m,)).
+    """
     return block.Lf + block.Lg @ u + gamma * block.h
 
 

@@ -52,9 +52,9 @@ class FilterSettings:
     weights : numpy.ndarray, shape (3,)
         Diagonal of ``W``.
     slack_weight, gamma : float
-        ``rho`` and the class-K gain (1/s).
+        ``rho`` and the obstacle rows' class-K gain (1/s).
     envelope : FlightEnvelope
-        The envelope rows' limits.
+        The envelope rows' limits and the bank and pitch rows' class-K gain.
     traffic_radius_m : float
         Collision radius for ADS-B traffic: assumed traffic radius + own radius + margin.
     static_objects : ObjectSet
@@ -120,6 +120,7 @@ class FilterSettings:
                 pitch_rad=math.radians(limits.pitch_deg),
                 altitude_m=tuple(limits.altitude_m),
                 altitude_lookahead_s=rta.altitude_lookahead_s,
+                attitude_gamma=rta.attitude_gamma,
             ),
             traffic_radius_m=rta.traffic_radius_m + pad,
             static_objects=ObjectSet.of(static),
@@ -208,6 +209,7 @@ class SafetyFilter:
         )
         self._last_reference: tuple[float, float] | None = None
         self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
+        self._envelope_gammas = s.envelope.row_gammas(s.gamma)
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "SafetyFilter":
@@ -274,6 +276,7 @@ class SafetyFilter:
                 value = float(yaw_rate_des_radps)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
         rows = envelope_rows(aircraft, s.envelope)
+        gammas = self._envelope_gammas
         if obstacles is not None:
             obstacle_rows = obstacles.dynamic()
             if reference is not None:
@@ -281,8 +284,9 @@ class SafetyFilter:
                     obstacle_rows, reference, s.policy.backstep_scale, aircraft
                 )
             rows = RowBlock.concat([obstacle_rows, rows])
+            gammas = np.concatenate([np.full(len(obstacle_rows), s.gamma), gammas])
         step = solve_cbf_qp(
-            self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
+            self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, gammas
         )
         return FilterResult(
             u=step.u,

@@ -72,9 +72,13 @@ def solve_cbf_qp(
     u_max: np.ndarray,
     weights: np.ndarray,
     slack_weight: float,
-    gamma: float,
+    gamma: float | np.ndarray,
 ) -> StepSolution:
-    """Filter ``u_des`` through the rows of ``block`` (see the module docstring)."""
+    """Filter ``u_des`` through the rows of ``block`` (see the module docstring).
+
+    ``gamma`` is the class-K gain (1/s), ``alpha(h) = gamma h``: one for every row, or
+    one per row (shape (m,)).
+    """
     m = len(block)
     u_des = np.asarray(u_des, dtype=float)
     replaced = not np.isfinite(u_des).all()
@@ -86,6 +90,8 @@ def solve_cbf_qp(
         step = _solve_finite(solver, block, u_clipped, u_min, u_max, weights, slack_weight, gamma)
         # a desired input with non-finite entries was changed, whatever the QP did
         return step._replace(intervened=True) if replaced else step
+    if np.ndim(gamma):
+        gamma = gamma[usable]
     step = _solve_finite(
         solver, block.subset(usable), u_clipped, u_min, u_max, weights, slack_weight, gamma
     )
@@ -106,7 +112,7 @@ def _solve_finite(
     u_max: np.ndarray,
     weights: np.ndarray,
     slack_weight: float,
-    gamma: float,
+    gamma: float | np.ndarray,
 ) -> StepSolution:
     """Steps 1-3 of the module docstring, for rows that are all finite."""
     m = len(block)

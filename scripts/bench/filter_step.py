@@ -191,6 +191,9 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
         with captured_problems() as seen:
             result = step()
         rows = result.rows
+        # the step's class-K gains: gamma for the obstacles, the envelope's own per row
+        obstacle_count = len(rows) - len(s.envelope.row_gammas(s.gamma))
+        gammas = np.concatenate([np.full(obstacle_count, s.gamma), s.envelope.row_gammas(s.gamma)])
         problem = seen[-1] if seen else None
         objects = select_nearby(
             aircraft, traffic, s.traffic_radius_m, s.static_objects, s.horizon_s, s.max_barriers
@@ -215,7 +218,7 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
             tag,
         )
         factories[f"solve_cbf_qp: pass test, build, solve, check ({tag})"] = (
-            lambda rows=rows: _bind(
+            lambda rows=rows, gammas=gammas: _bind(
                 solve_cbf_qp,
                 PiqpDense(),
                 rows,
@@ -224,14 +227,14 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
                 s.u_max,
                 s.weights,
                 s.slack_weight,
-                s.gamma,
+                gammas,
             ),
             1,
             tag,
         )
         factories[f"build_qp on all {len(rows)} rows ({tag})"] = (
-            lambda rows=rows: _bind(
-                build_qp, rows, U_DES, s.u_min, s.u_max, s.weights, s.slack_weight, s.gamma
+            lambda rows=rows, gammas=gammas: _bind(
+                build_qp, rows, U_DES, s.u_min, s.u_max, s.weights, s.slack_weight, gammas
             ),
             0,
             tag,
