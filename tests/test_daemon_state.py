@@ -23,6 +23,7 @@ from rta.daemon.core import RTACore
 from rta.daemon.logs import InterventionLog
 from rta.daemon.own_state import CLOCK_JUMP_SILENCE_S, OwnState
 from rta.daemon.traffic import TrafficTable
+from rta.filter.nearby import SECOND_POSITION
 from rta.filter.safety_filter import FilterResult
 from sim_autopilot import telemetry
 from sim_autopilot.offboard import OffboardGate
@@ -561,6 +562,39 @@ def test_one_address_at_two_places_keeps_both(far_last):
     assert reports == ["RTA ADS-B B20001 at two places: both kept"]
 
 
+def test_far_reports_at_two_more_places_do_not_push_out_the_near_one():
+    """After each collision-course report, the same address at two far places: the
+    third place replaces the farther held position (or is refused), never the near one.
+    Before, the true track was dropped as soon as a third place came."""
+    core = ready_core(t_ms=1000)
+    filtered = 0
+    for step in range(6):
+        t_ms = 1000 + 500 * step
+        for msg in state(t_ms):
+            core.handle(msg)
+        near = (0, 400 - 25.0 * 0.5 * step, -150)
+        for position in (near, (5800, 0, -150), (-4000, 3000, -150)):
+            core.handle(adsb(position, [0, -25.0, 0] if position == near else [0, 0, 0], ORIGIN))
+        core.handle(setpoint(t_ms))
+        filtered += core.last_answer.result.intervened
+    assert filtered == 6
+    assert len(core.traffic) == 2
+    summary = core.summary()
+    assert summary["adsb_two_positions"] == 1
+    assert summary["adsb_third_position"] >= 5
+
+
+def test_a_fast_aircraft_reported_without_a_velocity_stays_one_track():
+    """600 m/s every 2 s, with no velocity on the report: it may have moved at the
+    fastest speed any aircraft flies, so each report still fits its track."""
+    table = table_at(ORIGIN)
+    flags = mavlink2.ADSB_FLAGS_VALID_COORDS | mavlink2.ADSB_FLAGS_VALID_ALTITUDE
+    for k in range(10):
+        msg = adsb([0.0, -8000.0 + 1200.0 * k, -3000.0], [0, 600.0, 0], ORIGIN, flags=flags)
+        assert table.offer(msg, 2.0 * k, None) is None
+    assert len(table) == 1 and table.degraded["two_positions"] == 0
+
+
 def test_a_second_position_that_is_not_heard_again_expires():
     table = table_at(ORIGIN, timeout_s=5.0)
     assert table.offer(adsb([0, 400, -150], [0, -25.0, 0], ORIGIN), 0.0, None) is None
@@ -568,7 +602,7 @@ def test_a_second_position_that_is_not_heard_again_expires():
         assert table.offer(adsb([5800, 0, -150], [0, 0, 0], ORIGIN), float(t_s), None) is None
         table.expire(float(t_s))
     snapshot = table.snapshot(7.5)
-    assert snapshot.icao.tolist() == [ICAO]
+    assert snapshot.icao.tolist() == [ICAO | SECOND_POSITION], "the far one, as the second"
     np.testing.assert_allclose(snapshot.position_ned_m[0], [5800, 0, -150], atol=0.1)
 
 
@@ -986,7 +1020,15 @@ def test_each_unusable_setpoint_says_why_in_full(field, value, text):
 
 @pytest.mark.parametrize(
     ("type_mask", "yaw_rate", "expected_reference"),
-    [(0, 0.2, 0.2), (4, 0.2, 0.0), (4, math.nan, 0.0), (4 | 128, 3.0, 0.0)],
+    [
+        (0, 0.2, 0.2),
+        (4, 0.2, 0.0),
+        (4, math.nan, 0.0),
+        (4 | 128, 3.0, 0.0),
+        # more than a coordinated turn at the 45 deg bank limit gives, at 25 m/s
+        (0, 1e30, 9.81 * math.sin(math.radians(45.0)) / 25.0),
+        (0, -3.0, -9.81 * math.sin(math.radians(45.0)) / 25.0),
+    ],
 )
 def test_a_yaw_rate_flagged_ignored_is_not_taken_as_the_desired_yaw_rate(
     type_mask, yaw_rate, expected_reference
@@ -1005,7 +1047,9 @@ def test_a_yaw_rate_flagged_ignored_is_not_taken_as_the_desired_yaw_rate(
     msg = telemetry.attitude_target(ENCODER, 1000, np.zeros(7), np.zeros(3), 0.0, THRUST_MAP)
     msg.type_mask, msg.body_yaw_rate = type_mask, yaw_rate
     assert kinds(core.handle(over_the_wire(msg)))[0] == "SET_ATTITUDE_TARGET"
-    assert core.last_answer.result.yaw_rate_ref_radps == pytest.approx(expected_reference)
+    result = core.last_answer.result
+    assert result.yaw_rate_ref_radps == pytest.approx(expected_reference, rel=1e-6)
+    assert np.abs(result.u - result.u_des).max() > 0.1, "the intruder ahead is filtered"
 
 
 def test_a_setpoint_overtaken_by_a_newer_one_is_not_answered():
@@ -1119,6 +1163,27 @@ def test_telemetry_that_comes_back_after_a_gap_is_believed():
     after = _fly_real_time(core, wall, 3000, 3500)
     assert len(before) == len(after) == 25
     assert core.counters["clock_ahead"] == 0
+
+
+@pytest.mark.parametrize("rate", [10, 40])
+def test_a_fast_clock_that_lost_a_second_of_messages_is_followed_at_once(rate):
+    """At ``rate`` times wall time, one second of vehicle time is lost: the first messages
+    after it are 1 s ahead after 1/rate s of wall time. Three in a row confirm the step;
+    waiting for a quarter second of wall silence (as for a jump of more than 2 s) left
+    the autopilot without answers for 1.5-9 s of vehicle time."""
+    wall = _Clock()
+    core = RTACore(load_mission(MISSION_PATH), clock=wall)
+    for msg in origin_messages():
+        core.handle(msg)
+    unanswered = []
+    for t_ms in [*range(1000, 3000, 20), *range(4000, 6000, 20)]:
+        wall.now_s += 0.02 / rate if t_ms != 4000 else 1.0 / rate
+        for msg in state(t_ms):
+            core.handle(msg)
+        if "SET_ATTITUDE_TARGET" not in kinds(core.handle(setpoint(t_ms))):
+            unanswered.append(t_ms)
+    assert unanswered in ([], [4000]), "at most the first setpoint after the loss"
+    assert core.own.clock_jumps_ahead <= 1
 
 
 def test_a_clock_faster_than_wall_time_is_followed_in_steps():

@@ -84,6 +84,12 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
                     mav.manual_setpoint_encode(0, 1.0, 1.0, 0.0, 1.0, 0, 0),
                     mav.hil_actuator_controls_encode(0, [1.0] * 16, 0, 0),
                     mav.set_gps_global_origin_encode(1, 0, 0, 0),
+                    mav.command_long_encode(
+                        1, 1, mavlink2.MAV_CMD_GUIDED_CHANGE_HEADING, 0, 0, 180.0, 0, 0, 0, 0, 0
+                    ),
+                    mav.mission_item_int_encode(  # ArduPilot's guided "fly to"
+                        1, 1, 0, 6, mavlink2.MAV_CMD_NAV_WAYPOINT, 2, 1, 0, 0, 0, 0, 0, 0, 100.0
+                    ),
                 ):
                     controller.ep.send(bypass)
                 controller.ep.send(
@@ -115,6 +121,8 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
     for kind in ("MANUAL_SETPOINT", "HIL_ACTUATOR_CONTROLS", "SET_GPS_GLOBAL_ORIGIN"):
         assert not to_autopilot.of_type(kind), kind
     assert not to_autopilot.of_type("COMMAND_INT"), "a position target by command"
+    assert not to_autopilot.of_type("MISSION_ITEM_INT"), "a guided fly-to"
+    assert not [m for m in to_autopilot.of_type("COMMAND_LONG") if m.command == 43002]
     speed = [m for m in to_autopilot.of_type("COMMAND_LONG") if m.command == 178]
     assert speed and _sources(speed) == {(1, 196)}, "other commands pass"
     forwarded = [m for m in to_autopilot.of_type("COMMAND_LONG") if m.param1 == 148]
@@ -130,9 +138,12 @@ def test_inline_daemon_forwards_filters_and_refuses(tmp_path):
     assert not to_controller.of_type("COMMAND_LONG"), "the daemon's origin requests too"
     denied = to_controller.of_type("COMMAND_ACK")
     assert denied and _sources(denied) == {(1, 191)}
-    assert {(m.command, m.result) for m in denied} == {(192, mavlink2.MAV_RESULT_DENIED)}
+    assert {(m.command, m.result) for m in denied} == {
+        (192, mavlink2.MAV_RESULT_DENIED),
+        (43002, mavlink2.MAV_RESULT_DENIED),
+    }
 
-    assert stats.core["upstream_unfiltered_setpoint"] >= 5 * 40
+    assert stats.core["upstream_unfiltered_setpoint"] >= 7 * 40
     assert stats.core["upstream_wrong_target"] >= 40
     assert stats.core["setpoints_answered"] == len(commands)
     assert "inline: filtering SET_ATTITUDE_TARGET from udpin:127.0.0.1" in daemon.log_text()

@@ -19,10 +19,13 @@ behind where it is. The angles and the airspeed are used as they came.
 
 The vehicle clock believes a jump, back by more than 2 s (the autopilot rebooted)
 or ahead by more than time can have passed (telemetry coming back after a gap),
-only when :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row agree on it *and* no
-message on the old clock has arrived for :data:`CLOCK_JUMP_SILENCE_S` of wall time
-(a rebooted autopilot, or one whose link was down, has been silent that long);
-until then those messages are refused (``"behind"``, ``"ahead"``). One message
+only when :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row agree on it, and, for a
+jump of more than 2 s either way, no message on the old clock has arrived for
+:data:`CLOCK_JUMP_SILENCE_S` of wall time (a rebooted autopilot, or one whose link
+was down, has been silent that long); until then those messages are refused
+(``"behind"``, ``"ahead"``). A shorter step ahead needs no silence: it is what a
+sped-up mock autopilot sends after losing a few messages, and there a quarter of a
+second of wall time is several seconds of flight without answers. One message
 stamped far in the past or the future, or a burst of them (misrouted, replayed or
 forged, or another vehicle with the same ids) would otherwise wipe the state and
 the traffic as a "reboot", or move the clock so far that every genuine message
@@ -126,8 +129,9 @@ class OwnState:
             ``"ok"``: the clock advanced (or the message is a little late);
             ``"behind"``, ``"ahead"``: more than 2 s behind, or further ahead than
             time can have passed (module docstring), and not yet confirmed (by
-            :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row after
-            :data:`CLOCK_JUMP_SILENCE_S` without the old clock): refuse the message;
+            :data:`CLOCK_JUMP_CONFIRMATIONS` messages in a row, after
+            :data:`CLOCK_JUMP_SILENCE_S` without the old clock for a jump of more
+            than 2 s): refuse the message;
             ``"reset"``: a confirmed jump back, a reboot: everything known was dropped.
         """
         t = time_boot_ms / 1000.0
@@ -146,7 +150,8 @@ class OwnState:
         seen = self._jump
         count = seen[1] + 1 if seen is not None and abs(t - seen[0]) <= CLOCK_JUMP_S else 1
         self._jump = (t, count)
-        if count < CLOCK_JUMP_CONFIRMATIONS or now - self._last_on_clock < CLOCK_JUMP_SILENCE_S:
+        silent = now - self._last_on_clock >= CLOCK_JUMP_SILENCE_S
+        if count < CLOCK_JUMP_CONFIRMATIONS or (abs(t - latest) > CLOCK_JUMP_S and not silent):
             return "behind" if t < latest else "ahead"
         if t < latest:
             self._reset()

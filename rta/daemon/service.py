@@ -93,19 +93,25 @@ UNFILTERED_SETPOINTS = frozenset(
     }
 )
 _SIMULATION_PREFIX = "HIL_"
-#: Commands (COMMAND_LONG, COMMAND_INT) that inline mode does not pass on: position
-#: targets and actuator outputs the autopilot would fly without the filter. Mode
-#: changes, return-to-launch and landing pass: the operator must keep them.
+#: Commands (COMMAND_LONG, COMMAND_INT) that inline mode does not pass on: position,
+#: altitude and heading targets and actuator outputs the autopilot would fly without
+#: the filter. Mode changes, return-to-launch and landing pass: the operator must keep
+#: them. A MISSION_ITEM or MISSION_ITEM_INT with ``current = 2`` (ArduPilot's guided
+#: "fly to") is refused too (:data:`_GUIDED_GO_TO`); mission uploads pass.
 UNFILTERED_COMMANDS = frozenset(
     {
         mavlink2.MAV_CMD_DO_REPOSITION,
         mavlink2.MAV_CMD_DO_ORBIT,
+        mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE,
         mavlink2.MAV_CMD_GUIDED_CHANGE_ALTITUDE,
+        mavlink2.MAV_CMD_GUIDED_CHANGE_HEADING,
         mavlink2.MAV_CMD_DO_SET_SERVO,
+        mavlink2.MAV_CMD_DO_REPEAT_SERVO,
         mavlink2.MAV_CMD_DO_SET_ACTUATOR,
         mavlink2.MAV_CMD_DO_MOTOR_TEST,
     }
 )
+_GUIDED_GO_TO = 2
 
 
 @dataclass(frozen=True)
@@ -294,7 +300,11 @@ class RTADaemon:
                     msg.get_srcComponent(),
                 )
             )
-        elif kind in UNFILTERED_SETPOINTS or kind.startswith(_SIMULATION_PREFIX):
+        elif (
+            kind in UNFILTERED_SETPOINTS
+            or kind.startswith(_SIMULATION_PREFIX)
+            or (kind in ("MISSION_ITEM", "MISSION_ITEM_INT") and msg.current == _GUIDED_GO_TO)
+        ):
             self._refuse_upstream(kind)
         else:
             self.link.forward(msg)

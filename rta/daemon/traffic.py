@@ -25,12 +25,15 @@ so it is used as it is and counted as ``pressure_altitude``.
 
 Two aircraft may report one address (a transponder left at its factory address, or
 a forged report): a report further from the address's track than any aircraft could
-have gone since (:meth:`TrafficTable._fits`) is not taken as that aircraft moving. The
-track is kept as the address's second position (key with :data:`SECOND_POSITION` set,
-named ``icao-A1B2C3-2``) and the report becomes the first; after that each report
-refreshes whichever of the two it fits. Counted as ``two_positions``. Before, the last
-report won, and a far report after each true one kept a real intruder out of the
-filter.
+have gone since (:meth:`TrafficTable._fits`: 1 km of report error, 5 g of manoeuvre,
+and the fastest speed in a plane whose velocity the track lacks) is not taken as that
+aircraft moving. It becomes the address's second position (key with
+:data:`SECOND_POSITION` set, named ``icao-A1B2C3-2``), counted as ``two_positions``;
+each later report refreshes whichever of the two it fits. A report that fits neither
+replaces the one of the two farther from the aircraft, or is refused as
+``third_position`` if it is the farthest itself: the nearest positions are the ones
+that can be dangerous. Before, the last report won, and a far report after each true
+one kept a real intruder out of the filter.
 
 Storage is a fixed set of NumPy arrays of ``rta.max_tracks`` rows, so memory is
 bounded. The live tracks are kept in the first rows (a track that goes is replaced
@@ -90,6 +93,8 @@ class TrafficTable:
         self._position = np.zeros((max_tracks, 3))
         self._velocity = np.zeros((max_tracks, 3))
         self._stamp = np.zeros(max_tracks)
+        # how fast (m/s) a track may move beyond its velocity: the planes it lacks
+        self._unknown_speed = np.zeros(max_tracks)
         self._rows: dict[int, int] = {}
 
     def __len__(self) -> int:
@@ -137,7 +142,10 @@ class TrafficTable:
         velocity = self._velocity_of(msg)
         if msg.altitude_type != mavlink2.ADSB_ALTITUDE_TYPE_GEOMETRIC:
             self.degraded["pressure_altitude"] += 1
-        key = self._key_of(msg.ICAO_address, position, stamp)
+        key = self._key_of(msg.ICAO_address, position, stamp, own_position_ned_m)
+        if key is None:
+            self.rejected["third_position"] += 1
+            return "third_position"
         row = self._rows.get(key)
         if row is None:
             row = self._new_row(position, own_position_ned_m, t_s)
@@ -147,34 +155,46 @@ class TrafficTable:
             self._rows[key] = row
             self._icao[row] = key
             self.peak = max(self.peak, len(self._rows))
+            if key & SECOND_POSITION:
+                self.degraded["two_positions"] += 1
         self._position[row] = position
         self._velocity[row] = velocity
         self._stamp[row] = stamp
+        self._unknown_speed[row] = (
+            0.0 if msg.flags & _HORIZONTAL == _HORIZONTAL else ADSB_MAX_HORIZONTAL_MPS
+        ) + (
+            0.0
+            if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+            else ADSB_MAX_VERTICAL_MPS
+        )
         self.accepted += 1
         return None
 
-    def _key_of(self, icao: int, position: np.ndarray, stamp: float) -> int:
-        """The track a report of ``icao`` at ``position`` (m, NED) and time ``stamp`` is for.
+    def _key_of(
+        self, icao: int, position: np.ndarray, stamp: float, own_position: np.ndarray | None
+    ) -> int | None:
+        """The track a report of ``icao`` at ``position`` (m, NED) and ``stamp`` is for.
 
-        The address's first track if it fits, else its second if that fits; a report
-        that fits neither becomes the first, and the first it replaces is kept as the
-        second (a second it replaces is dropped).
+        The address's first or second position if the report fits it, else a new one;
+        with both held, the one farther from ``own_position`` (the older one if that
+        is unknown), or None when the report itself is the farthest (module docstring).
         """
-        first = self._rows.get(icao)
-        if first is None or self._fits(first, position, stamp):
-            return icao
-        second = icao | SECOND_POSITION
-        held = self._rows.get(second)
-        if held is not None and self._fits(held, position, stamp):
-            return second
-        if held is not None:
-            self._drop(second)
-            first = self._rows[icao]  # dropping may move the first track's row
-        self.degraded["two_positions"] += 1
-        del self._rows[icao]
-        self._rows[second] = first
-        self._icao[first] = second
-        return icao
+        second_key = icao | SECOND_POSITION
+        held = {k: self._rows.get(k) for k in (icao, second_key)}
+        for key, row in held.items():
+            if row is not None and self._fits(row, position, stamp):
+                return key
+        for key, row in held.items():
+            if row is None:
+                return key
+        rows = list(held.items())
+        if own_position is None:  # replace the older position
+            return min(rows, key=lambda item: self._stamp[item[1]])[0]
+        distances = [math.dist(self._position[row].tolist(), own_position) for _, row in rows]
+        farther = int(np.argmax(distances))
+        if math.dist(position.tolist(), own_position) >= distances[farther]:
+            return None
+        return rows[farther][0]
 
     def _fits(self, row: int, position: np.ndarray, stamp: float) -> bool:
         """Whether a report at ``position`` and ``stamp`` can be the track of ``row``.
@@ -184,7 +204,8 @@ class TrafficTable:
         dt = stamp - float(self._stamp[row])
         held = zip(self._position[row].tolist(), self._velocity[row].tolist(), strict=True)
         predicted = [p + dt * v for p, v in held]
-        allowed = _REPORT_ERROR_M + 0.5 * _MAX_ACCELERATION_MPS2 * dt * dt
+        unknown = float(self._unknown_speed[row]) * abs(dt)
+        allowed = _REPORT_ERROR_M + unknown + 0.5 * _MAX_ACCELERATION_MPS2 * dt * dt
         return math.dist(position.tolist(), predicted) <= allowed
 
     def _check(self, msg: mavlink2.MAVLink_message) -> str | None:
@@ -266,6 +287,7 @@ class TrafficTable:
         self._position[target] = self._position[source]
         self._velocity[target] = self._velocity[source]
         self._stamp[target] = self._stamp[source]
+        self._unknown_speed[target] = self._unknown_speed[source]
         self._rows[icao] = target
 
     def snapshot(self, t_s: float) -> TrafficSnapshot:

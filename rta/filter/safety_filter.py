@@ -273,7 +273,7 @@ class SafetyFilter:
                 value = float(kinematic.u[2])
                 solve_time += kinematic.solve_time_s
             else:
-                value = float(yaw_rate_des_radps)
+                value = self._reachable_yaw_rate(float(yaw_rate_des_radps), aircraft)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
         rows = envelope_rows(aircraft, s.envelope)
         gammas = self._envelope_gammas
@@ -302,6 +302,19 @@ class SafetyFilter:
             dropped=selection.dropped,
             binding=step.binding,
         )
+
+    def _reachable_yaw_rate(self, value: float, aircraft: AircraftKinematics) -> float:
+        """``R_d`` (rad/s) within the coordinated yaw rate at the bank limit.
+
+        The seed's backstepping tracks ``R_d`` itself: one the aircraft cannot fly (an
+        autopilot's 1e30) made every backstepped row unsatisfiable, and the step went
+        out infeasible with about the desired command on a collision course. A
+        non-finite one is the aircraft's present yaw rate (no wish to change the turn).
+        """
+        if not math.isfinite(value):
+            return aircraft.yaw_rate_radps
+        r_max = aircraft.max_yaw_rate_radps(self.settings.envelope.bank_rad)
+        return min(max(value, -r_max), r_max)
 
     def _reference_rate(self, t_s: float, value: float, aircraft: AircraftKinematics) -> float:
         """``dR*/dt`` as a backward difference, clipped to what the aircraft can follow."""
