@@ -557,7 +557,9 @@ def test_one_address_at_two_places_keeps_both(far_last):
         assert core.last_answer.result.intervened, f"the intruder is filtered at {t_ms} ms"
     assert len(core.traffic) == 2
     names = {row.name for row in core.last_answer.result.rows}
-    assert {"c3bf:icao-B20001", "c3bf:icao-B20001-2"} & names
+    # the address's first report keeps its name; the other place is its second position
+    intruder = "c3bf:icao-B20001" if far_last else "c3bf:icao-B20001-2"
+    assert intruder in names
     assert core.summary()["adsb_two_positions"] == 1
     assert reports == ["RTA ADS-B B20001 at two places: both kept"]
 

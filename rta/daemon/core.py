@@ -341,11 +341,8 @@ class RTACore:
         if self.holding is not None:
             log.info("filtering again (was holding: %s)", self.holding)
             self.holding = None
-        yaw_rate = setpoint.yaw_rate_radps
-        if yaw_rate is None:  # flagged ignored: no wish to change the turn
-            yaw_rate = dubins.coordinated_yaw_rate(sample.x)
         result = self.filter.step(
-            t_s, sample.x, setpoint.u_des, yaw_rate, self.traffic.snapshot(t_s)
+            t_s, sample.x, setpoint.u_des, setpoint.yaw_rate_radps, self.traffic.snapshot(t_s)
         )
         self.counters["setpoints_answered"] += 1
         self.last_answer = Answer(setpoint, result)

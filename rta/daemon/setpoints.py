@@ -8,7 +8,7 @@ Both messages carry the same fields with the same type-mask bits, so both are
 checked alike. A setpoint without roll or pitch rate or thrust (their ignore bits) is
 refused: the filter needs all three. One whose yaw rate is flagged ignored
 (``ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE``) carries no desired yaw rate
-``R_d``; the core then takes the aircraft's present coordinated yaw rate (no wish
+``R_d``; the filter then takes the aircraft's present coordinated yaw rate (no wish
 to change the turn), and a non-finite ignored yaw rate is not a fault.
 """
 

@@ -139,7 +139,7 @@ class TrafficTable:
             self.rejected["too_old"] += 1
             return "too_old"
         position = self.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.altitude / 1000.0)
-        velocity = self._velocity_of(msg)
+        velocity, unknown_speed = self._velocity_of(msg)
         if msg.altitude_type != mavlink2.ADSB_ALTITUDE_TYPE_GEOMETRIC:
             self.degraded["pressure_altitude"] += 1
         key = self._key_of(msg.ICAO_address, position, stamp, own_position_ned_m)
@@ -160,13 +160,7 @@ class TrafficTable:
         self._position[row] = position
         self._velocity[row] = velocity
         self._stamp[row] = stamp
-        self._unknown_speed[row] = (
-            0.0 if msg.flags & _HORIZONTAL == _HORIZONTAL else ADSB_MAX_HORIZONTAL_MPS
-        ) + (
-            0.0
-            if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
-            else ADSB_MAX_VERTICAL_MPS
-        )
+        self._unknown_speed[row] = unknown_speed
         self.accepted += 1
         return None
 
@@ -180,21 +174,22 @@ class TrafficTable:
         is unknown), or None when the report itself is the farthest (module docstring).
         """
         second_key = icao | SECOND_POSITION
-        held = {k: self._rows.get(k) for k in (icao, second_key)}
-        for key, row in held.items():
-            if row is not None and self._fits(row, position, stamp):
-                return key
-        for key, row in held.items():
-            if row is None:
-                return key
-        rows = list(held.items())
+        first, second = self._rows.get(icao), self._rows.get(second_key)
+        if first is not None and self._fits(first, position, stamp):
+            return icao
+        if second is not None and self._fits(second, position, stamp):
+            return second_key
+        if first is None:
+            return icao
+        if second is None:
+            return second_key
         if own_position is None:  # replace the older position
-            return min(rows, key=lambda item: self._stamp[item[1]])[0]
-        distances = [math.dist(self._position[row].tolist(), own_position) for _, row in rows]
-        farther = int(np.argmax(distances))
-        if math.dist(position.tolist(), own_position) >= distances[farther]:
+            return icao if self._stamp[first] <= self._stamp[second] else second_key
+        own = own_position.tolist()
+        first_m, second_m = (math.dist(self._position[r].tolist(), own) for r in (first, second))
+        if math.dist(position.tolist(), own) >= max(first_m, second_m):
             return None
-        return rows[farther][0]
+        return icao if first_m >= second_m else second_key
 
     def _fits(self, row: int, position: np.ndarray, stamp: float) -> bool:
         """Whether a report at ``position`` and ``stamp`` can be the track of ``row``.
@@ -231,8 +226,14 @@ class TrafficTable:
             return "speed_out_of_range"
         return None
 
-    def _velocity_of(self, msg: mavlink2.MAVLink_message) -> np.ndarray:
+    def _velocity_of(self, msg: mavlink2.MAVLink_message) -> tuple[np.ndarray, float]:
+        """The report's NED velocity and how fast the aircraft may move beyond it (m/s).
+
+        The velocity is zero in a plane the report gives none for; the speed beyond it
+        is the fastest speed in those planes (0 when the report gives both).
+        """
         velocity = np.zeros(3)
+        unknown_speed = 0.0
         if msg.flags & _HORIZONTAL == _HORIZONTAL:
             speed = msg.hor_velocity / 100.0
             heading = math.radians(msg.heading / 100.0)
@@ -240,11 +241,13 @@ class TrafficTable:
             velocity[1] = speed * math.sin(heading)
         else:
             self.degraded["no_velocity"] += 1
+            unknown_speed += ADSB_MAX_HORIZONTAL_MPS
         if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID:
             velocity[2] = -msg.ver_velocity / 100.0
         else:
             self.degraded["no_vertical_velocity"] += 1
-        return velocity
+            unknown_speed += ADSB_MAX_VERTICAL_MPS
+        return velocity, unknown_speed
 
     def _new_row(
         self, position: np.ndarray, own_position: np.ndarray | None, t_s: float

@@ -25,7 +25,7 @@ import numpy as np
 from fixedwing.mission import Mission
 from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow, RowBlock
-from rta.barriers.envelope import FlightEnvelope, envelope_rows
+from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
 from rta.barriers.relative import ObjectSet, ObjectState
 from rta.filter.kinematic import SafeYawRate
 from rta.filter.nearby import TrafficSnapshot, select_nearby
@@ -209,7 +209,12 @@ class SafetyFilter:
         )
         self._last_reference: tuple[float, float] | None = None
         self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
-        self._envelope_gammas = s.envelope.row_gammas(s.gamma)
+        # gamma for as many obstacle rows as a QP can have, then the envelope's own gains:
+        # a step's gains are the tail of it (a view, nothing allocated per step)
+        self._gammas = np.concatenate(
+            [np.full(s.max_barriers, s.gamma), s.envelope.row_gammas(s.gamma)]
+        )
+        self._gammas.setflags(write=False)
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "SafetyFilter":
@@ -221,7 +226,7 @@ class SafetyFilter:
         t_s: float,
         x: np.ndarray,
         u_des: np.ndarray,
-        yaw_rate_des_radps: float,
+        yaw_rate_des_radps: float | None,
         traffic: TrafficSnapshot,
     ) -> FilterResult:
         """Filter one desired command.
@@ -234,8 +239,10 @@ class SafetyFilter:
             Own state ``[n, e, d, phi, theta, psi, V]``.
         u_des : numpy.ndarray, shape (3,)
             Desired ``[A_T, P, Q]``.
-        yaw_rate_des_radps : float
-            The nominal controller's desired yaw rate ``R_d``.
+        yaw_rate_des_radps : float or None
+            The nominal controller's desired yaw rate ``R_d`` (rad/s); None when it
+            has none (a setpoint that flags it ignored): the aircraft's present
+            coordinated yaw rate, no wish to change the turn.
         traffic : TrafficSnapshot
             ADS-B traffic predicted to ``t_s``.
         """
@@ -267,6 +274,8 @@ class SafetyFilter:
         reference = None
         solve_time = 0.0
         if s.policy.yaw_reference != "none":
+            if yaw_rate_des_radps is None:
+                yaw_rate_des_radps = aircraft.yaw_rate_radps
             if s.policy.yaw_reference == "safe" and obstacles is not None:
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
                 kinematic = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
@@ -276,7 +285,6 @@ class SafetyFilter:
                 value = self._reachable_yaw_rate(float(yaw_rate_des_radps), aircraft)
             reference = YawRateReference(value, self._reference_rate(t_s, value, aircraft))
         rows = envelope_rows(aircraft, s.envelope)
-        gammas = self._envelope_gammas
         if obstacles is not None:
             obstacle_rows = obstacles.dynamic()
             if reference is not None:
@@ -284,9 +292,15 @@ class SafetyFilter:
                     obstacle_rows, reference, s.policy.backstep_scale, aircraft
                 )
             rows = RowBlock.concat([obstacle_rows, rows])
-            gammas = np.concatenate([np.full(len(obstacle_rows), s.gamma), gammas])
         step = solve_cbf_qp(
-            self._solver, rows, u_des, s.u_min, s.u_max, s.weights, s.slack_weight, gammas
+            self._solver,
+            rows,
+            u_des,
+            s.u_min,
+            s.u_max,
+            s.weights,
+            s.slack_weight,
+            self.row_gammas(len(rows) - len(ENVELOPE_ROW_NAMES)),
         )
         return FilterResult(
             u=step.u,
@@ -302,6 +316,15 @@ class SafetyFilter:
             dropped=selection.dropped,
             binding=step.binding,
         )
+
+    def row_gammas(self, obstacle_rows: int) -> np.ndarray:
+        """Class-K gain (1/s) of each row of a step with ``obstacle_rows`` obstacle rows.
+
+        The obstacle rows first (``gamma``), then the envelope's eight
+        (:meth:`FlightEnvelope.row_gammas`), as :meth:`step` stacks them. A read-only
+        view; ``obstacle_rows`` is at most ``rta.max_barriers``.
+        """
+        return self._gammas[self.settings.max_barriers - obstacle_rows :]
 
     def _reachable_yaw_rate(self, value: float, aircraft: AircraftKinematics) -> float:
         """``R_d`` (rad/s) within the coordinated yaw rate at the bank limit.

@@ -18,7 +18,7 @@ from bench.scenario import STATE, U_DES, YAW_RATE_DES, bench_mission, snapshot
 from bench.stats import round_robin, summarize
 from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
-from rta.barriers.envelope import envelope_rows
+from rta.barriers.envelope import ENVELOPE_ROW_NAMES, envelope_rows
 from rta.filter.nearby import select_nearby
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.qp import build_qp
@@ -191,9 +191,7 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
         with captured_problems() as seen:
             result = step()
         rows = result.rows
-        # the step's class-K gains: gamma for the obstacles, the envelope's own per row
-        obstacle_count = len(rows) - len(s.envelope.row_gammas(s.gamma))
-        gammas = np.concatenate([np.full(obstacle_count, s.gamma), s.envelope.row_gammas(s.gamma)])
+        gammas = own.row_gammas(len(rows) - len(ENVELOPE_ROW_NAMES))
         problem = seen[-1] if seen else None
         objects = select_nearby(
             aircraft, traffic, s.traffic_radius_m, s.static_objects, s.horizon_s, s.max_barriers
