@@ -70,6 +70,10 @@ log = logging.getLogger("rta.daemon")
 _HEARTBEAT_PERIOD_S = 1.0
 _ANNOUNCE_PERIOD_S = 0.1  # heartbeat period until the autopilot is first heard
 _POLL_S = 0.05
+#: Vehicle time between expiries of the traffic table (s): on the vehicle's clock, as the
+#: tracks age. With a wall-clock period, a lockstep flight at 30x real time counted an
+#: expired track up to 15 s of flight late, or not at all if the flight ended first
+#: (the filter never used it: a snapshot leaves stale tracks out).
 _EXPIRE_PERIOD_S = 0.5
 _UNFILTERED_REPORT_PERIOD_S = 2.0
 #: Never heard from the autopilot: warn after this long (s), then every period.
@@ -198,7 +202,7 @@ class RTADaemon:
         self._last_heartbeat = -math.inf
         self._last_check = -math.inf
         self._last_origin_request = -math.inf
-        self._last_expire = -math.inf
+        self._last_expire_vehicle_s = -math.inf
         self._last_autopilot_wall = -math.inf
         self._started = time.monotonic()
         self._last_unheard_warning = -math.inf
@@ -366,9 +370,13 @@ class RTADaemon:
                     "autopilot_silent", f"no autopilot telemetry for {silent:.1f} s"
                 ):
                     self._send(reply)
-        if now - self._last_expire >= _EXPIRE_PERIOD_S:
-            self._last_expire = now
-            expired = self.core.traffic.expire(self.core.own.latest_vehicle_time_s)
+        vehicle_s = self.core.own.latest_vehicle_time_s
+        # due after a period of vehicle time, and at once when the clock went back (reboot)
+        if math.isfinite(vehicle_s) and not (
+            0.0 <= vehicle_s - self._last_expire_vehicle_s < _EXPIRE_PERIOD_S
+        ):
+            self._last_expire_vehicle_s = vehicle_s
+            expired = self.core.traffic.expire(vehicle_s)
             if expired:
                 timeout_s = self.core.traffic.timeout_s
                 self.core.count(
