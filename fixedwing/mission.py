@@ -12,6 +12,7 @@ Angles are degrees in YAML and radians in the code; the accessors that convert
 import difflib
 import math
 import re
+import reprlib
 import types
 import typing
 from pathlib import Path
@@ -35,6 +36,7 @@ from fixedwing.plausible import (
     ADSB_ALTITUDE_RANGE_M,
     ADSB_MAX_HORIZONTAL_MPS,
     ADSB_MAX_VERTICAL_MPS,
+    MAX_AIRSPEED_MPS,
     MAX_LENGTH_M,
     MAX_NED_COORDINATE_M,
     ORIGIN_MAX_ABS_ALTITUDE_M,
@@ -121,6 +123,26 @@ Lookahead = Annotated[float, BeforeValidator(_number), Field(gt=0, le=3600.0)]
 Interval = Annotated[tuple[Number, Number], AfterValidator(_increasing)]
 
 
+def _within(low: float, high: float) -> Any:
+    """A number in ``[low, high]``: the type of a key whose sensible values are bounded."""
+    return Annotated[float, BeforeValidator(_number), Field(ge=low, le=high)]
+
+
+def _interval_within(low: float, high: float) -> Any:
+    """``[min, max]`` with ``min < max``, both in ``[low, high]``."""
+    bounded = _within(low, high)
+    return Annotated[tuple[bounded, bounded], AfterValidator(_increasing)]
+
+
+#: Largest magnitude of an acceleration limit or of the thrust map's (m/s^2): 100 g.
+_MAX_ACCEL_MPS2 = 1000.0
+#: Largest magnitude of a body-rate limit (deg/s): ten turns a second.
+_MAX_RATE_DPS = 3600.0
+#: Slowest stall speed (m/s): the Dubins model flies forward, and its turn rate
+#: ``g tan(phi) / V`` grows without bound as ``V`` goes to 0.
+_MIN_STALL_SPEED_MPS = 1.0
+
+
 class _Section(BaseModel):
     """Base of every section: unknown keys and non-finite numbers are errors."""
 
@@ -136,8 +158,13 @@ class Origin(_Section):
     lon_deg: Annotated[float, BeforeValidator(_number), Field(ge=-180, le=180)] = Field(
         description="longitude of the NED origin, degrees"
     )
-    alt_m: Number = Field(
-        description="altitude of the NED origin, metres above mean sea level (|alt_m| < 20,000)"
+    alt_m: Annotated[
+        float,
+        BeforeValidator(_number),
+        Field(gt=-ORIGIN_MAX_ABS_ALTITUDE_M, lt=ORIGIN_MAX_ABS_ALTITUDE_M),
+    ] = Field(
+        description="altitude of the NED origin, metres above mean sea level (the RTA refuses "
+        "an origin beyond +-20,000 m)"
     )
 
     def geodetic(self) -> GeodeticOrigin:
@@ -148,9 +175,11 @@ class Origin(_Section):
 class Sim(_Section):
     """Mock-autopilot settings: physics step, duration, message rates, lockstep."""
 
-    dt_s: Annotated[Positive, Field(le=1.0)] = Field(0.01, description="physics (RK4) step")
+    dt_s: _within(1.0e-4, 1.0) = Field(0.01, description="physics (RK4) step")
     duration_s: Annotated[Positive, Field(le=86_400.0)] = Field(
-        50.0, description="length of the flight (at least one setpoint period, at most a day)"
+        50.0,
+        description="length of the flight: a whole number of dt_s, at least one setpoint "
+        "period, at most a day",
     )
     telemetry_hz: Positive = Field(
         50.0,
@@ -165,12 +194,13 @@ class Sim(_Section):
     lockstep: Annotated[bool, Field(strict=True)] = Field(
         True, description="advance a step only after the RTA answered it (or timed out)"
     )
-    offboard_timeout_s: Positive = Field(
+    offboard_timeout_s: Annotated[Positive, Field(le=60.0)] = Field(
         1.0,
-        description="no fresh RTA setpoint for this long (simulated time): fly own setpoints "
-        "and count a failsafe event",
+        description="no fresh RTA setpoint for this long (simulated time): fly own setpoints; "
+        "each change from the RTA's setpoints to the own ones counts a failsafe event (a "
+        "flight on which the RTA never had control has none: see rta_missed_steps)",
     )
-    lockstep_timeout_s: Positive = Field(
+    lockstep_timeout_s: _within(0.01, 60.0) = Field(
         1.0, description="wall-clock wait for the RTA's answer to one lockstep step"
     )
 
@@ -200,21 +230,28 @@ class InitialState(_Section):
     pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = Field(
         0.0, description="pitch angle"
     )
-    yaw_deg: Number = Field(0.0, description="yaw (heading) angle, 0 = north, 90 = east")
+    yaw_deg: _within(-360.0, 360.0) = Field(
+        0.0, description="yaw (heading) angle, 0 = north, 90 = east"
+    )
     speed_mps: Positive = Field(description="true airspeed")
 
 
 class Limits(_Section):
     """Actuator limits (applied by the autopilot) and the flight envelope (kept by the RTA)."""
 
-    accel_mps2: Interval = Field(
+    accel_mps2: _interval_within(-_MAX_ACCEL_MPS2, _MAX_ACCEL_MPS2) = Field(
         (-10.0, 10.0), description="[min, max] longitudinal acceleration A_T"
     )
-    roll_rate_dps: Interval = Field((-90.0, 90.0), description="[min, max] body roll rate P")
-    pitch_rate_dps: Interval = Field((-30.0, 30.0), description="[min, max] body pitch rate Q")
-    speed_mps: Interval = Field(
+    roll_rate_dps: _interval_within(-_MAX_RATE_DPS, _MAX_RATE_DPS) = Field(
+        (-90.0, 90.0), description="[min, max] body roll rate P"
+    )
+    pitch_rate_dps: _interval_within(-_MAX_RATE_DPS, _MAX_RATE_DPS) = Field(
+        (-30.0, 30.0), description="[min, max] body pitch rate Q"
+    )
+    speed_mps: _interval_within(_MIN_STALL_SPEED_MPS, MAX_AIRSPEED_MPS) = Field(
         (90.0, 250.0),
-        description="[min, max] airspeed kept by the RTA (stall and limit speed; min > 0)",
+        description="[min, max] airspeed kept by the RTA (stall and limit speed; the RTA "
+        "refuses an airspeed above 1,000 m/s)",
     )
     bank_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = Field(
         60.0, description="largest bank angle kept by the RTA"
@@ -222,7 +259,7 @@ class Limits(_Section):
     pitch_deg: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)] = Field(
         30.0, description="largest pitch angle kept by the RTA"
     )
-    altitude_m: Interval = Field(
+    altitude_m: _interval_within(-MAX_NED_COORDINATE_M, MAX_NED_COORDINATE_M) = Field(
         (100.0, 6000.0), description="[floor, ceiling] kept by the RTA, metres above the origin"
     )
 
@@ -251,12 +288,12 @@ class Thrust(_Section):
     trim: Annotated[float, BeforeValidator(_number), Field(gt=0, lt=1)] = Field(
         0.5, description="thrust in (0, 1) that gives A_T = 0"
     )
-    accel_at_zero_mps2: Annotated[float, BeforeValidator(_number), Field(lt=0)] = Field(
-        -10.0, description="A_T at thrust 0"
-    )
-    accel_at_full_mps2: Annotated[float, BeforeValidator(_number), Field(gt=0)] = Field(
-        10.0, description="A_T at thrust 1"
-    )
+    accel_at_zero_mps2: Annotated[
+        float, BeforeValidator(_number), Field(ge=-_MAX_ACCEL_MPS2, lt=0)
+    ] = Field(-10.0, description="A_T at thrust 0")
+    accel_at_full_mps2: Annotated[
+        float, BeforeValidator(_number), Field(gt=0, le=_MAX_ACCEL_MPS2)
+    ] = Field(10.0, description="A_T at thrust 1")
 
     def thrust_map(self) -> ThrustMap:
         """The map itself (:class:`~fixedwing.thrust.ThrustMap`)."""
@@ -296,7 +333,9 @@ class Vehicle(_Section):
 class MissionPlan(_Section):
     """The desired path: waypoints flown at a constant speed."""
 
-    speed_mps: Positive = Field(description="speed of the reference along the path")
+    speed_mps: Positive = Field(
+        description="speed of the reference along the path (within vehicle.limits.speed_mps)"
+    )
     waypoints_ned_m: Annotated[list[Position3], Field(min_length=2)] = Field(
         description="at least two NED points; past the last one the path goes straight on"
     )
@@ -344,6 +383,10 @@ class CylinderObstacle(_Section):
 Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
 
 
+#: A weight of ``W`` (no unit): within twelve orders of magnitude of each other.
+_Weight = _within(1.0e-6, 1.0e6)
+
+
 class RTA(_Section):
     """Safety-filter and daemon settings."""
 
@@ -353,30 +396,32 @@ class RTA(_Section):
     gamma: Annotated[Positive, Field(le=1000.0)] = Field(
         1.0, description="class-K gain, alpha(h) = gamma h (1/s)"
     )
-    lambda_: Positive = Field(
+    lambda_: _within(1.0e-8, 1.0e6) = Field(
         1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
     )
     margin_m: Clearance = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
     traffic_radius_m: Clearance = Field(60.0, description="radius assumed for ADS-B traffic")
-    weights: tuple[Positive, Positive, Positive] = Field(
+    weights: tuple[_Weight, _Weight, _Weight] = Field(
         (1.0, 1.0, 1.0), description="diagonal of W, on (A_T, P, Q)"
     )
     slack_weight: Annotated[float, BeforeValidator(_number), Field(ge=1.0e-3, le=1.0e12)] = Field(
         1.0e6, description="rho, weight of the squared slack of each barrier row"
     )
-    horizon_s: Lookahead = Field(
+    horizon_s: _within(1.0, 3600.0) = Field(
         60.0, description="an object enters the QP when it could be reached this soon"
     )
-    stale_after_s: Positive = Field(
+    stale_after_s: Annotated[Positive, Field(le=10.0)] = Field(
         0.5,
         description="own state older than this (vehicle clock), or a vehicle clock stopped"
         " this long (wall clock): answer nothing, report",
     )
-    track_timeout_s: Positive = Field(
+    track_timeout_s: Annotated[Positive, Field(le=600.0)] = Field(
         5.0, description="drop an ADS-B track not heard for this long"
     )
     molnar_lookahead_s: Lookahead = Field(10.0, description="T of the Molnar et al. barrier")
-    molnar_mu: Positive = Field(1.0e-3, description="backstepping scale mu_e of Molnar")
+    molnar_mu: _within(1.0e-8, 1.0e6) = Field(
+        1.0e-3, description="backstepping scale mu_e of Molnar"
+    )
     altitude_lookahead_s: Lookahead = Field(
         10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
     )
@@ -479,6 +524,11 @@ _UniqueKeyLoader.add_constructor(
 )
 
 
+#: Largest mission file read (bytes): far above any real one, and a bound for a device or
+#: a pipe given as the file (``/dev/zero``).
+_MAX_FILE_BYTES = 16 * 2**20
+
+
 def load_mission(path: str | Path) -> Mission:
     """Read, validate and cross-check a mission file.
 
@@ -490,9 +540,14 @@ def load_mission(path: str | Path) -> Mission:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as file:
+            raw = file.read(_MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read the mission file: {exc.strerror}") from exc
+    if len(raw) > _MAX_FILE_BYTES:
+        raise ConfigError(f"{path}: not a mission file: larger than {_MAX_FILE_BYTES // 2**20} MiB")
+    try:
+        text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(
             f"{path}: cannot read the mission file: not UTF-8 text (byte {exc.start})"
@@ -532,21 +587,21 @@ def parse_mission(data: Any, source: str | Path = "<mission>") -> Mission:
 
 #: The rules of :func:`_cross_check` in words, for ``docs/configuration.md``.
 CROSS_CHECKS = (
-    "`vehicle.initial.speed_mps` and `mission.speed_mps` within `vehicle.limits.speed_mps`, "
-    "whose stall speed (the lower end) is above 0",
+    "`vehicle.initial.speed_mps` and `mission.speed_mps` within `vehicle.limits.speed_mps`",
     "the initial altitude (-d) within `vehicle.limits.altitude_m` (waypoints may lie "
     "outside it: keeping the aircraft inside is the filter's job); "
     "`|roll_deg|` and `|pitch_deg|` of `vehicle.initial` within the bank and pitch limits",
     "`vehicle.limits.accel_mps2`, `roll_rate_dps` and `pitch_rate_dps` contain 0; the "
     "acceleration range is within what `vehicle.thrust` gives at thrust 0 and 1",
     "no waypoint repeats the one before it",
-    "`origin.alt_m` within +-20,000 m (the RTA refuses an origin beyond it)",
     "traffic: ground speed up to 600 m/s, vertical speed up to 150 m/s, and an altitude "
     "above mean sea level (geodetic, as the RTA reads the report) within [-1,000, 50,000] m "
     "for the whole flight; ICAO addresses unique, and none is `vehicle.icao`",
-    "`sim.duration_s` at least one setpoint period; `sim.adsb_hz` at most "
-    "`sim.telemetry_hz`; the setpoint period a whole number of `sim.dt_s`",
-    "`rta.stale_after_s` at least the setpoint period, and, with traffic, "
+    "`sim.duration_s` at least one setpoint period and a whole number of `sim.dt_s`; "
+    "`sim.adsb_hz` at most `sim.telemetry_hz`; the setpoint period a whole number of "
+    "`sim.dt_s`",
+    "`rta.stale_after_s` and `sim.offboard_timeout_s` at least the setpoint period, and, "
+    "with traffic, "
     "`rta.track_timeout_s` longer than the simulated ADS-B period",
     "`mavlink.rta_component_id` differs from `mavlink.autopilot_component_id`",
 )
@@ -628,21 +683,6 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                     f"expected a waypoint distinct from the one before, found {list(b)} twice",
                 )
             )
-    if not v_lo > 0.0:
-        problems.append(
-            (
-                "vehicle.limits.speed_mps",
-                f"expected a stall speed above 0 (the model flies forward), found {v_lo:g}",
-            )
-        )
-    if not abs(m.origin.alt_m) < ORIGIN_MAX_ABS_ALTITUDE_M:
-        problems.append(
-            (
-                "origin.alt_m",
-                f"expected an altitude within +-{ORIGIN_MAX_ABS_ALTITUDE_M:g} m (the RTA "
-                f"refuses an origin beyond it), found {m.origin.alt_m:g}",
-            )
-        )
     problems.extend(_traffic_problems(m))
     if m.sim.duration_s < m.sim.control_period_s:
         problems.append(
@@ -652,7 +692,25 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                 f"found {m.sim.duration_s}",
             )
         )
+    steps = m.sim.duration_s / m.sim.dt_s
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        problems.append(
+            (
+                "sim.duration_s",
+                f"expected a whole number of physics steps of sim.dt_s = {m.sim.dt_s:g} s "
+                f"(a flight is made of whole steps), found {m.sim.duration_s:g} s",
+            )
+        )
     period_s = m.sim.control_period_s
+    if not m.sim.offboard_timeout_s >= period_s:
+        problems.append(
+            (
+                "sim.offboard_timeout_s",
+                f"expected at least the setpoint period 1 / sim.telemetry_hz = {period_s:g} s "
+                "(each RTA setpoint is meant to last a period: the autopilot would fall back "
+                f"between any two), found {m.sim.offboard_timeout_s:g}",
+            )
+        )
     if not m.rta.stale_after_s >= period_s:
         problems.append(
             (
@@ -794,6 +852,35 @@ _BOUND_WORDS = {
 }
 
 
+class _ShortRepr(reprlib.Repr):
+    """``repr`` with a few items per level and two levels, mappings in the file's order."""
+
+    def __init__(self) -> None:
+        super().__init__()  # Python 3.11 takes no limits as arguments
+        self.maxlevel = 2
+        self.maxlist = self.maxtuple = self.maxdict = 4
+        self.maxstring = self.maxother = 60
+
+    def repr_dict(self, x: dict, level: int) -> str:
+        if not x:
+            return "{}"
+        if level <= 0:
+            return "{...}"
+        items = [
+            f"{self.repr1(k, level - 1)}: {self.repr1(v, level - 1)}"
+            for k, v in list(x.items())[: self.maxdict]
+        ]
+        return "{" + ", ".join(items + (["..."] if len(x) > self.maxdict else [])) + "}"
+
+
+_SHOWN = _ShortRepr()
+
+
+def _shown(value: Any) -> str:
+    """``repr`` of a bad value, cut short: a YAML alias can nest millions of items."""
+    return _SHOWN.repr(value)
+
+
 def _describe(error: dict) -> str:
     """One line for one pydantic error: key path, what was expected, what was found."""
     loc = tuple(error["loc"])
@@ -802,7 +889,7 @@ def _describe(error: dict) -> str:
     found = error.get("input")
     if kind == "invalid_key":
         parent, _ = _walk(loc[:-1])
-        return f"{parent}: expected text keys, found the key {found!r}"
+        return f"{parent}: expected text keys, found the key {_shown(found)}"
     if kind == "extra_forbidden":
         _, parent = _walk(loc[:-1])
         valid = _keys_of(parent)
@@ -819,7 +906,7 @@ def _describe(error: dict) -> str:
     ctx = error.get("ctx") or {}
     if kind in _BOUND_WORDS:
         bound = next(iter(ctx.values()), "?")
-        return f"{path}: expected a value {_BOUND_WORDS[kind]} {bound}, found {found!r}"
+        return f"{path}: expected a value {_BOUND_WORDS[kind]} {bound}, found {_shown(found)}"
     if kind in ("too_short", "too_long"):
         bound = ctx.get("min_length", ctx.get("max_length"))
         word = "at least" if kind == "too_short" else "at most"
@@ -831,26 +918,26 @@ def _describe(error: dict) -> str:
     if kind in ("model_type", "model_attributes_type", "dict_type"):
         keys = _keys_of(annotation)
         expected = "a mapping of keys" + (f" ({', '.join(keys)})" if keys else "")
-        return f"{path}: expected {expected}; found {found!r}"
+        return f"{path}: expected {expected}; found {_shown(found)}"
     if kind in ("list_type", "tuple_type"):
         args = typing.get_args(annotation)
         fixed = typing.get_origin(annotation) is tuple and Ellipsis not in args
         size = f" of {len(args)} values" if fixed else ""
-        return f"{path}: expected a list{size}; found {found!r}"
+        return f"{path}: expected a list{size}; found {_shown(found)}"
     if kind in ("bool_type", "bool_parsing"):
-        return f"{path}: expected true or false; found {found!r}"
+        return f"{path}: expected true or false; found {_shown(found)}"
     if kind in ("string_too_short", "string_too_long"):
         bound = ctx.get("min_length", ctx.get("max_length"))
         word = "at least" if kind == "string_too_short" else "at most"
         plural = "" if bound == 1 else "s"
-        return f"{path}: expected text of {word} {bound} character{plural}, found {found!r}"
+        return f"{path}: expected text of {word} {bound} character{plural}, found {_shown(found)}"
     if kind == "string_pattern_mismatch":
-        return f"{path}: expected text matching {ctx.get('pattern')!r}, found {found!r}"
+        return f"{path}: expected text matching {ctx.get('pattern')!r}, found {_shown(found)}"
     message = error["msg"].removeprefix("Value error, ")
     if kind == "value_error":
         return f"{path}: {message}"
     message = message.replace("Input should be", "expected", 1)
-    return f"{path}: {message}; found {found!r}"
+    return f"{path}: {message}; found {_shown(found)}"
 
 
 def _walk(loc: tuple) -> tuple[str, Any]:

@@ -16,6 +16,7 @@ __all__ = [
     "ADSB_MAX_VERTICAL_MPS",
     "ADSB_ALTITUDE_RANGE_M",
     "ORIGIN_MAX_ABS_ALTITUDE_M",
+    "MAX_AIRSPEED_MPS",
 ]
 
 #: Largest ground speed an ADS-B report may give (m/s).
@@ -24,6 +25,9 @@ ADSB_MAX_HORIZONTAL_MPS = 600.0
 ADSB_MAX_VERTICAL_MPS = 150.0
 #: Altitudes an ADS-B report may give (m above mean sea level).
 ADSB_ALTITUDE_RANGE_M = (-1000.0, 50_000.0)
+#: Largest airspeed or own velocity the daemon believes (m/s): the mission file's speed
+#: limits stay within it, or the RTA would refuse the aircraft's own state all flight.
+MAX_AIRSPEED_MPS = 1000.0
 #: Largest |altitude| of a NED origin (GPS_GLOBAL_ORIGIN, HOME_POSITION; m).
 ORIGIN_MAX_ABS_ALTITUDE_M = 20_000.0
 #: Largest |north|, |east| or |down| of a position written in a mission file (m). The

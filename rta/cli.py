@@ -31,15 +31,34 @@ def _mission(args: argparse.Namespace) -> Mission:
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
-    """Refuse a ``--result`` or ``--plot`` that cannot be written, before anything flies."""
-    from sim_autopilot.metrics import check_output_path
+    """Refuse a ``--result`` or ``--plot`` that cannot be written, before anything flies.
 
-    if args.result:
+    Each must be a file of its own: neither may be the mission file, nor the other.
+    """
+    from sim_autopilot.metrics import check_distinct_paths, check_output_path
+
+    if args.result is not None:
         check_output_path(args.result, "--result")
-    if args.plot:
+    if args.plot is not None:
         from rta.plot import check_plot_path
 
         check_plot_path(args.plot, "--plot")
+    check_distinct_paths({"--config": args.config, "--result": args.result, "--plot": args.plot})
+
+
+def _print_result(result: dict) -> int:
+    """The result document on standard output; 1 (the run failed) if it cannot go there."""
+    if sys.stdout is None:
+        log.error("no standard output to print the result on")
+        return 1
+    try:
+        json.dump(result, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        sys.stdout.flush()
+    except OSError as exc:
+        log.error("cannot print the result on standard output: %s", exc.strerror or exc)
+        return 1
+    return 0
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -48,18 +67,17 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
     _check_outputs(args)
     mission = _mission(args)
-    run = simulate(mission, keep_steps=bool(args.plot), keep_trace=bool(args.plot))
-    if args.result:
+    plot = args.plot is not None
+    run = simulate(mission, keep_steps=plot, keep_trace=plot)
+    if args.result is not None:
         write_result(run.result, args.result)
         log.info("result written to %s", args.result)
-    if args.plot:
+    if plot:
         from rta.plot import plot_flight
 
         plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot)
         log.info("plot written to %s", args.plot)
-    json.dump(run.result, sys.stdout, indent=2)
-    sys.stdout.write("\n")
-    return 0
+    return _print_result(run.result)
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:
@@ -79,11 +97,13 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     check_url(autopilot_url, "--autopilot" if given else f"{args.config}: mavlink.rta_url")
     if args.upstream is not None:
         check_url(args.upstream, "--upstream")
+    if not args.log_dir:  # an empty name (an unset variable) is not "no logs"
+        raise ConfigError("--log-dir: expected a folder, found an empty name")
     daemon = RTADaemon(
         mission,
         DaemonOptions(
             autopilot_url=autopilot_url,
-            log_dir=Path(args.log_dir) if args.log_dir else None,
+            log_dir=Path(args.log_dir),
             signing_key=signing_key_for(mission),
             upstream_url=args.upstream,
             busy_poll_s=busy_poll_s,
@@ -99,30 +119,44 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived: unwind, so that what the command started is stopped."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 def _cmd_loopback(args: argparse.Namespace) -> int:
+    import signal
+
     from rta.loopback import loopback_command
     from sim_autopilot.cli import signing_key_for
 
+    # SIGTERM would end this process on the spot and leave both children running
+    signal.signal(signal.SIGTERM, _raise_terminated)
+
     _check_outputs(args)
-    if args.log_dir:
-        _check_log_dir(Path(args.log_dir))
+    if args.log_dir is not None:
+        _check_log_dir(args.log_dir)
     mission = _mission(args)
     signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
     result = loopback_command(
         mission,
-        Path(args.result) if args.result else None,
-        Path(args.plot) if args.plot else None,
+        Path(args.result) if args.result is not None else None,
+        Path(args.plot) if args.plot is not None else None,
         lockstep=_loopback_lockstep(args, mission),
         speed=args.speed,
-        log_dir=Path(args.log_dir) if args.log_dir else None,
+        log_dir=Path(args.log_dir) if args.log_dir is not None else None,
     )
-    json.dump(result, sys.stdout, indent=2)
-    sys.stdout.write("\n")
-    return 0
+    return _print_result(result)
 
 
-def _check_log_dir(log_dir: Path) -> None:
+def _check_log_dir(name: str) -> None:
     """Make ``rta loopback --log-dir``, or refuse it (exit 2) if no logs could go there."""
+    if not name:
+        raise ConfigError("--log-dir: expected a folder, found an empty name")
+    log_dir = Path(name)
     try:
         log_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -213,3 +247,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except _Terminated:
+        log.error("stopped by SIGTERM")
+        return 128 + 15

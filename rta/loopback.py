@@ -145,6 +145,7 @@ def run_loopback(
         (log_dir / "autopilot.log").open("w") as autopilot_log,
     ):
         daemon = subprocess.Popen(daemon_cmd, stdout=subprocess.DEVNULL, stderr=daemon_log)
+        autopilot = None
         try:
             autopilot = subprocess.Popen(
                 autopilot_cmd, stdout=subprocess.DEVNULL, stderr=autopilot_log
@@ -152,7 +153,6 @@ def run_loopback(
             try:
                 code = autopilot.wait(timeout=timeout_s)
             except subprocess.TimeoutExpired as exc:
-                _stop(autopilot)
                 raise LoopbackError(
                     f"the flight did not end within {timeout_s:.0f} s"
                     + _tail(log_dir / "autopilot.log")
@@ -161,7 +161,9 @@ def run_loopback(
                 raise LoopbackError(
                     f"sim-autopilot exited with code {code}" + _tail(log_dir / "autopilot.log")
                 )
-        finally:
+        finally:  # also when this process is interrupted: no child outlives it
+            if autopilot is not None:
+                _stop(autopilot)
             daemon_code = _stop(daemon)
     if daemon_code not in (0, -signal.SIGTERM):
         raise LoopbackError(

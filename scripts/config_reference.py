@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel
+from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
 from fixedwing.mission import CROSS_CHECKS, CylinderObstacle, Mission, SphereObstacle
@@ -63,27 +64,51 @@ def _type_name(annotation: Any) -> str:
     )
 
 
-def _constraints(info: Any) -> str:
-    words = {
-        "gt": ">",
-        "ge": ">=",
-        "lt": "<",
-        "le": "<=",
-        "min_length": "at least",
-        "max_length": "at most",
-    }
+_BOUND_WORDS = {
+    "gt": ">",
+    "ge": ">=",
+    "lt": "<",
+    "le": "<=",
+    "min_length": "at least",
+    "max_length": "at most",
+}
+
+
+def _words(items: Any) -> list[str]:
+    """``>= 1``-style words for the constraints among ``items`` (pydantic metadata)."""
     parts = []
-    for item in info.metadata:
-        for attr, word in words.items():
+    for item in items:
+        if isinstance(item, FieldInfo):
+            parts += _words(item.metadata)
+            continue
+        for attr, word in _BOUND_WORDS.items():
             value = getattr(item, attr, None)
             if value is not None:
                 parts.append(f"{word} {value}")
-    for arg in typing.get_args(info.annotation)[1:]:
-        for attr, word in words.items():
-            value = getattr(arg, attr, None)
-            if value is not None:
-                parts.append(f"{word} {value}")
-    return ", ".join(parts)
+    return parts
+
+
+def _item_words(annotation: Any) -> list[str]:
+    """The bounds on each number of a list key (the same for all of them), as words."""
+    inner = _unwrap(annotation)
+    origin = typing.get_origin(inner)
+    if origin is list:
+        return _item_words(typing.get_args(inner)[0])
+    if origin is not tuple:
+        return []
+    per_item = {
+        tuple(_words(typing.get_args(arg)[1:])) if typing.get_origin(arg) is Annotated else ()
+        for arg in typing.get_args(inner)
+    }
+    if len(per_item) != 1:
+        return []
+    words = list(per_item.pop())
+    return [f"each {', '.join(words)}"] if words else []
+
+
+def _constraints(info: Any) -> str:
+    parts = _words(info.metadata) + _words(typing.get_args(info.annotation)[1:])
+    return ", ".join(dict.fromkeys(parts + _item_words(info.annotation)))
 
 
 def _default(info: Any) -> str:

@@ -20,7 +20,7 @@ from mavio import SigningError, UrlError, load_signing_key
 from mavio.busypoll import LOCKSTEP_WINDOW_S, check_busy_poll, lockstep_window_s
 from mavio.url import parse_url
 from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
-from sim_autopilot.metrics import check_output_path
+from sim_autopilot.metrics import check_distinct_paths, check_output_path
 
 __all__ = ["check_url", "main", "signing_key_for"]
 
@@ -121,8 +121,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:  # a speed factor asks for real time, whatever the file says
             lockstep = mission.sim.lockstep and args.speed is None
         for option, path in (("--result", args.result), ("--trace", args.trace)):
-            if path:
+            if path is not None:
                 check_output_path(path, option)
+        check_distinct_paths(
+            {"--config": args.config, "--result": args.result, "--trace": args.trace}
+        )
         given = args.listen is not None  # an empty --listen is a bad URL, not the default
         listen_url = args.listen if given else mission.mavlink.autopilot_url
         check_url(listen_url, "--listen" if given else f"{args.config}: mavlink.autopilot_url")
@@ -133,8 +136,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             wait_rta_s=args.wait_rta
             if args.wait_rta is not None
             else (DEFAULT_LOCKSTEP_WAIT_S if lockstep else 0.0),
-            result_path=Path(args.result) if args.result else None,
-            trace_path=Path(args.trace) if args.trace else None,
+            result_path=Path(args.result) if args.result is not None else None,
+            trace_path=Path(args.trace) if args.trace is not None else None,
             signing_key=signing_key_for(mission),
             busy_poll_s=args.busy_poll
             if args.busy_poll is not None

@@ -15,7 +15,7 @@ import numpy as np
 
 from fixedwing.errors import ConfigError
 
-__all__ = ["FlightRecorder", "check_output_path", "write_result"]
+__all__ = ["FlightRecorder", "check_distinct_paths", "check_output_path", "write_result"]
 
 _INTERVENTION_TOL = 1e-6
 
@@ -52,6 +52,12 @@ class FlightRecorder:
         self.rta_missed_steps = 0
         self.failsafe_events = 0
         self.setpoints = 0
+
+    def start(self, clearances_m: np.ndarray, deviation_m: float) -> None:
+        """Record the state at t = 0: the smallest distances may be the first ones."""
+        if len(clearances_m):
+            np.minimum(self.min_clearance_m, clearances_m, out=self.min_clearance_m)
+        self.max_deviation_m = max(self.max_deviation_m, deviation_m)
 
     def physics_step(
         self, t_s: float, dt_s: float, clearances_m: np.ndarray, deviation_m: float
@@ -100,7 +106,9 @@ class FlightRecorder:
             else 0.0,
             "control_effort": self.control_effort,
             "intervention_s": round(self.intervention_s, 9),
-            "first_intervention_s": self.first_intervention_s,
+            "first_intervention_s": None
+            if self.first_intervention_s is None
+            else round(self.first_intervention_s, 9),
             "infeasible_steps": self.infeasible_steps,
             "rta_missed_steps": self.rta_missed_steps,
             "failsafe_events": self.failsafe_events,
@@ -117,21 +125,32 @@ def check_output_path(path: str | Path, option: str) -> None:
     """Raise :class:`ConfigError` if no file can be written at ``path`` (given as ``option``).
 
     Checked before the flight, so that a run does not fly to the end to find it cannot
-    write what it was asked for. Missing folders are fine (they are made) if the folder
-    they go in is writable; in an existing folder, the file that :func:`write_result`
-    writes first (``P.tmp``) is created and removed again.
+    write what it was asked for. Missing folders are made here. A symbolic link is
+    followed: the file it points to is written. Anything else that is not a regular
+    file (a device, a pipe, a socket) is refused: :func:`write_result` writes a new
+    file beside the old one and renames it over it, which would replace the device
+    itself. In the folder, the file written first (``P.tmp``) is created and removed.
     """
-    path = Path(path)
-    if path.is_dir():
+    if not str(path):
+        raise ConfigError(f"{option}: expected a file name, found an empty one")
+    target = _target(path)
+    if target.is_dir():
         raise ConfigError(f"{option} {path}: is a directory, expected a file name")
-    existing = next((folder for folder in path.parents if folder.exists()), Path("."))
+    if target.exists() and not target.is_file():
+        raise ConfigError(
+            f"{option} {path}: not a regular file (a device, a pipe or a socket); "
+            "results are written as files"
+        )
+    existing = next((folder for folder in target.parents if folder.exists()), Path("/"))
     if not existing.is_dir():
         raise ConfigError(f"{option} {path}: {existing} is a file, not a folder")
-    if existing != path.parent:
-        if not os.access(existing, os.W_OK | os.X_OK):
-            raise ConfigError(f"{option} {path}: cannot make folders in {existing}")
-        return
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(
+            f"{option} {path}: cannot make the folder {target.parent}: {exc.strerror or exc}"
+        ) from exc
+    tmp = target.with_suffix(target.suffix + ".tmp")
     existed = tmp.exists()
     try:
         with tmp.open("a"):
@@ -142,10 +161,36 @@ def check_output_path(path: str | Path, option: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def check_distinct_paths(paths: dict[str, str | Path | None]) -> None:
+    """Raise :class:`ConfigError` if two of the named files are one (``--result`` = ``--plot``).
+
+    ``paths`` maps an option to its file, ``None`` for an option not given; the input
+    files belong in it too, so that a result cannot overwrite the mission it flew.
+    """
+    seen: dict[Path, str] = {}
+    for option, path in paths.items():
+        if path is None or not str(path):
+            continue
+        target = _target(path)
+        if target in seen:
+            raise ConfigError(
+                f"{option} {path}: the same file as {seen[target]}; each needs its own"
+            )
+        seen[target] = option
+
+
+def _target(path: str | Path) -> Path:
+    """The file a path names, symbolic links followed (absolute)."""
+    return Path(os.path.realpath(path))
+
+
 def write_result(result: dict, path: str | Path) -> None:
-    """Write the result as JSON (atomically: a reader never sees half a file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
+    """Write the result as JSON (atomically: a reader never sees half a file).
+
+    A symbolic link is followed, and the file it points to replaced.
+    """
+    target = _target(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(target.suffix + ".tmp")
     tmp.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(path)
+    tmp.replace(target)

@@ -238,3 +238,14 @@ def test_a_path_through_the_floor_is_flown_above_it(filter_name):
     assert -nominal[:, 2].max() < floor
     filtered = simulate(mission.with_filter(filter_name)).flight.trace()["x"]
     assert -filtered[:, 2].max() >= floor
+
+
+def test_the_smallest_distance_counts_the_start_of_the_flight():
+    """An aircraft that starts on a sphere's centre and flies away has separation 0."""
+    mission = load_mission(CONFIGS[0].parent / "seed-static-170.yaml").with_filter("none")
+    start = list(mission.vehicle.initial.position_ned_m)
+    sphere = mission.obstacles[0].model_copy(update={"center_ned_m": start, "radius_m": 5.0})
+    sim = mission.sim.model_copy(update={"duration_s": 0.2})
+    run = simulate(mission.model_copy(update={"obstacles": [sphere], "sim": sim}))
+    assert run.result["min_separation_m"] == 0.0
+    assert run.result["collision"] is True

@@ -1,7 +1,10 @@
 """The command lines of DESIGN.md section 9 as a harness drives them: options and exit codes."""
 
+import errno
 import json
+import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -198,3 +201,146 @@ def test_a_bad_signing_key_is_reported_with_the_mission_key_that_names_it(tmp_pa
     assert rta_main(["daemon", "--config", str(config), "--log-dir", str(tmp_path)]) == 2
     assert f"{config}: mavlink.signing_key_file: signing key file" in caplog.text
     assert "holds 16 bytes" in caplog.text
+
+
+def short_seed(tmp_path: Path, seconds: float = 0.2) -> Path:
+    """The seed's oncoming encounter cut to ``seconds``, written in ``tmp_path``."""
+    return write_mission(with_sim(load_mission(SEED), duration_s=seconds), tmp_path / "m.yaml")
+
+
+def test_a_result_path_that_is_not_a_regular_file_is_refused_and_left_alone(tmp_path, caplog):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    assert rta_main(["sim", "--config", str(short_seed(tmp_path)), "--result", str(fifo)]) == 2
+    assert f"--result {fifo}: not a regular file" in caplog.text
+    assert stat.S_ISFIFO(fifo.lstat().st_mode), "the pipe is still a pipe"
+
+
+def test_a_result_through_a_symbolic_link_is_written_to_the_file_it_points_to(tmp_path):
+    target = tmp_path / "results" / "flight.json"
+    target.parent.mkdir()
+    target.write_text("old")
+    link = tmp_path / "latest.json"
+    link.symlink_to(target)
+    assert rta_main(["sim", "--config", str(short_seed(tmp_path)), "--result", str(link)]) == 0
+    assert link.is_symlink(), "the link is still a link"
+    assert json.loads(target.read_text())["duration_s"] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--result", "{config}"], "--result {config}: the same file as --config"),
+        (["--result", "{tmp}/f.png", "--plot", "{tmp}/f.png"], "the same file as --result"),
+    ],
+    ids=["result-over-the-mission", "plot-over-the-result"],
+)
+def test_outputs_that_would_overwrite_the_mission_or_each_other_are_refused(
+    options, message, tmp_path, caplog
+):
+    config = short_seed(tmp_path)
+    text = config.read_text()
+    fill = {"config": config, "tmp": tmp_path}
+    argv = ["sim", "--config", str(config), *(o.format(**fill) for o in options)]
+    assert rta_main(argv) == 2
+    assert message.format(**fill) in caplog.text
+    assert config.read_text() == text
+
+
+def test_sim_autopilot_refuses_a_result_over_its_trace(tmp_path, caplog):
+    config = short_seed(tmp_path)
+    same = tmp_path / "out"
+    assert autopilot_main(["--config", str(config), "--result", str(same), "--trace", str(same)])
+    assert f"--trace {same}: the same file as --result" in caplog.text
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["rta", "sim", "--result", ""],
+        ["rta", "sim", "--plot", ""],
+        ["rta", "daemon", "--log-dir", ""],
+        ["rta", "loopback", "--log-dir", ""],
+        ["sim-autopilot", "--result", ""],
+        ["sim-autopilot", "--trace", ""],
+    ],
+    ids=lambda argv: " ".join(argv[:3]),
+)
+def test_an_empty_output_name_is_a_usage_error_not_no_output(argv, caplog):
+    """An unset shell variable (``--log-dir "$LOGS"``) must not turn the logs off."""
+    if argv[0] == "rta":
+        code = rta_main([argv[1], "--config", str(SEED), *argv[2:]])
+    else:
+        code = autopilot_main(["--config", str(SEED), *argv[1:]])
+    assert code == 2
+    assert f"{argv[-2]}: expected a" in caplog.text and "found an empty" in caplog.text
+
+
+def test_a_result_in_a_folder_that_cannot_be_made_is_refused_before_the_flight(caplog):
+    path = "/proc/rta-missing/result.json"  # no folder can be made in /proc, even by root
+    assert rta_main(["sim", "--config", str(SEED), "--result", path]) == 2
+    assert f"--result {path}: cannot make the folder /proc/rta-missing" in caplog.text
+
+
+def test_a_result_that_cannot_be_printed_fails_the_run_without_a_traceback(
+    tmp_path, monkeypatch, caplog
+):
+    class FullDisk:
+        def write(self, text: str) -> int:
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def flush(self) -> None:
+            pass
+
+    result = tmp_path / "result.json"
+    monkeypatch.setattr(sys, "stdout", FullDisk())
+    assert rta_main(["sim", "--config", str(short_seed(tmp_path)), "--result", str(result)]) == 1
+    assert "cannot print the result on standard output: No space left on device" in caplog.text
+    assert json.loads(result.read_text())["scenario"], "the result file was written first"
+
+
+def _children(pid: int) -> list[int]:
+    """Process ids of the children of ``pid`` (Linux /proc)."""
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(word) for word in text.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigterm_to_loopback_stops_both_of_its_processes(tmp_path):
+    config = short_seed(tmp_path, seconds=60.0)
+    loopback = subprocess.Popen(
+        [sys.executable, "-m", "rta", "loopback", "--config", str(config), "--realtime"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    children: list[int] = []
+    try:
+        deadline = time.monotonic() + 30.0
+        while len(children) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+            children = _children(loopback.pid)
+        assert len(children) == 2, "the daemon and the autopilot did not start"
+        time.sleep(1.0)  # both are flying
+        loopback.send_signal(signal.SIGTERM)  # our own child, by its pid
+        assert loopback.wait(timeout=30) == 143
+        assert "stopped by SIGTERM" in loopback.stderr.read()
+        assert not [pid for pid in children if _alive(pid)], "a child outlived the loopback"
+    finally:
+        if loopback.poll() is None:
+            loopback.kill()
+            loopback.wait()
+        loopback.stderr.close()
+        for pid in children:  # only if the test failed: never leave them running
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)

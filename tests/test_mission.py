@@ -568,14 +568,14 @@ IMPOSSIBLE_VALUES = [
     case(
         "zero-stall-speed",
         put("vehicle.limits.speed_mps", [0, 250]),
-        "vehicle.limits.speed_mps",
-        "expected a stall speed above 0 .*, found 0$",
+        "vehicle.limits.speed_mps[0]",
+        r"expected a value >= 1.0, found 0$",
     ),
     case(
         "origin-beyond-what-the-rta-accepts",
         put("origin.alt_m", 1e9),
         "origin.alt_m",
-        r"expected an altitude within \+-20000 m .*, found 1e\+09$",
+        r"expected a value < 20000.0, found 1000000000.0$",
     ),
     case(
         "traffic-faster-than-ads-b-may-say",
@@ -613,6 +613,58 @@ IMPOSSIBLE_VALUES = [
         "sim.adsb_hz",
         "expected at most sim.telemetry_hz = 50.0 .*, found 500",
     ),
+    # values that pass as numbers but would leave the aircraft unprotected or the run endless
+    case(
+        "speed-limit-above-what-the-rta-believes",
+        put("vehicle.limits.speed_mps", [90, 1500]),
+        "vehicle.limits.speed_mps[1]",
+        "expected a value <= 1000.0, found 1500$",
+    ),
+    case("tiny-lambda", put("rta.lambda", 1e-200), "rta.lambda", ">= 1e-08, found 1e-200$"),
+    case("tiny-molnar-mu", put("rta.molnar_mu", 1e-300), "rta.molnar_mu", ">= 1e-08"),
+    case("tiny-dt", put("sim.dt_s", 1e-300), "sim.dt_s", ">= 0.0001, found 1e-300$"),
+    case("tiny-horizon", put("rta.horizon_s", 1e-300), "rta.horizon_s", ">= 1.0"),
+    case("endless-stale-age", put("rta.stale_after_s", 1e300), "rta.stale_after_s", "<= 10.0"),
+    case("endless-track", put("rta.track_timeout_s", 1e300), "rta.track_timeout_s", "<= 600.0"),
+    case("tiny-weight", put("rta.weights", [1e-300, 1, 1]), "rta.weights[0]", ">= 1e-06"),
+    case("huge-weight", put("rta.weights", [1e300, 1, 1]), "rta.weights[0]", "<= 1000000.0"),
+    case("huge-yaw", put("vehicle.initial.yaw_deg", 1e300), "vehicle.initial.yaw_deg", "<= 360"),
+    case(
+        "huge-roll-rate",
+        put("vehicle.limits.roll_rate_dps", [-1e300, 1e300]),
+        "vehicle.limits.roll_rate_dps[0]",
+        ">= -3600.0",
+    ),
+    case(
+        "huge-ceiling",
+        put("vehicle.limits.altitude_m", [100, 1e300]),
+        "vehicle.limits.altitude_m[1]",
+        "<= 1000000.0",
+    ),
+    case(
+        "lockstep-wait-shorter-than-any-answer",
+        put("sim.lockstep_timeout_s", 1e-9),
+        "sim.lockstep_timeout_s",
+        ">= 0.01",
+    ),
+    case(
+        "offboard-timeout-shorter-than-a-setpoint-period",
+        put("sim.offboard_timeout_s", 0.001),
+        "sim.offboard_timeout_s",
+        r"expected at least the setpoint period .* = 0.02 s .*, found 0.001$",
+    ),
+    case(
+        "duration-not-whole-steps",
+        put("sim.duration_s", 1.005),
+        "sim.duration_s",
+        r"expected a whole number of physics steps of sim.dt_s = 0.01 s .*, found 1.005 s$",
+    ),
+    case(
+        "huge-origin-altitude-with-traffic",
+        put("origin.alt_m", 1e300),
+        "origin.alt_m",
+        "expected a value < 20000.0",
+    ),
     case(
         "negative-vehicle-radius",
         put("vehicle.radius_m", -1),
@@ -644,13 +696,18 @@ IMPOSSIBLE_VALUES = [
         "rta.traffic_radius_m",
         ">= 0",
     ),
-    case("zero-dt", put("sim.dt_s", 0), "sim.dt_s", "expected a value > 0, found 0$"),
-    case("negative-dt", put("sim.dt_s", -0.01), "sim.dt_s", "expected a value > 0, found -0.01$"),
+    case("zero-dt", put("sim.dt_s", 0), "sim.dt_s", "expected a value >= 0.0001, found 0$"),
+    case(
+        "negative-dt",
+        put("sim.dt_s", -0.01),
+        "sim.dt_s",
+        "expected a value >= 0.0001, found -0.01$",
+    ),
     case("dt-above-one-second", put("sim.dt_s", 2), "sim.dt_s", "expected a value <= 1.0, found 2"),
     case("zero-duration", put("sim.duration_s", 0), "sim.duration_s", "> 0"),
     case("zero-adsb-rate", put("sim.adsb_hz", 0), "sim.adsb_hz", "> 0"),
     case("zero-gamma", put("rta.gamma", 0), "rta.gamma", "> 0"),
-    case("negative-horizon", put("rta.horizon_s", -5), "rta.horizon_s", "> 0"),
+    case("negative-horizon", put("rta.horizon_s", -5), "rta.horizon_s", ">= 1.0"),
     case("zero-max-tracks", put("rta.max_tracks", 0), "rta.max_tracks", ">= 1, found 0$"),
     case("too-many-barriers", put("rta.max_barriers", 2000), "rta.max_barriers", "<= 1024"),
     *[
@@ -1145,6 +1202,26 @@ def test_a_directory_is_reported(tmp_path):
         ConfigError, match=rf"\A{re.escape(str(tmp_path))}: cannot read the mission file: "
     ):
         load_mission(tmp_path)
+
+
+def test_an_endless_device_as_the_file_is_refused_without_reading_it_all():
+    with pytest.raises(ConfigError, match=r"\A/dev/zero: not a mission file: larger than 16 MiB$"):
+        load_mission("/dev/zero")
+
+
+def test_a_value_that_nests_millions_of_aliases_is_shown_cut_short(tmp_path):
+    # each level lists the one below 9 times: 9**8 (43 million) numbers once expanded
+    levels = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    levels += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 8)]
+    text = REFERENCE_TEXT.replace("speed_mps: 170", "speed_mps: *a7", 1)
+    assert text != REFERENCE_TEXT
+    path = tmp_path / "aliases.yaml"
+    path.write_text("x-anchors:\n" + "".join(f"  {line}\n" for line in levels) + text)
+    with pytest.raises(ConfigError) as error:
+        load_mission(path)
+    message = str(error.value)
+    assert "vehicle.initial.speed_mps: expected a valid number; found [[[...], [...]," in message
+    assert len(message) < 1000
 
 
 def test_a_file_that_is_not_utf8_is_reported(tmp_path):

@@ -55,6 +55,8 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fixedwing.plausible import MAX_AIRSPEED_MPS
+
 __all__ = [
     "CLOCK_JUMP_S",
     "CLOCK_JUMP_CONFIRMATIONS",
@@ -65,7 +67,6 @@ __all__ = [
 ]
 
 _MAX_POSITION_M = 1.0e7
-_MAX_AIRSPEED_MPS = 1000.0
 #: A clock that moves further than this (s), either way, has jumped: a restart or a gap.
 CLOCK_JUMP_S = 2.0
 #: Messages in a row, each within 2 s of the one before, that make the clock jump.
@@ -202,7 +203,7 @@ class OwnState:
                 return self._reject("position_out_of_range")
             if not all(math.isfinite(v) for v in velocity):
                 return self._reject("velocity_non_finite")
-            if math.hypot(*velocity) > _MAX_AIRSPEED_MPS:
+            if math.hypot(*velocity) > MAX_AIRSPEED_MPS:
                 return self._reject("velocity_out_of_range")
             t = msg.time_boot_ms / 1000.0
             if self._position is not None and t < self._position[0]:
@@ -213,7 +214,7 @@ class OwnState:
             airspeed = float(msg.airspeed)
             if not math.isfinite(airspeed):
                 return self._reject("airspeed_non_finite")
-            if not 0.0 <= airspeed <= _MAX_AIRSPEED_MPS:
+            if not 0.0 <= airspeed <= MAX_AIRSPEED_MPS:
                 return self._reject("airspeed_out_of_range")
             self._airspeed = (self.latest_vehicle_time_s, airspeed)
             return True
