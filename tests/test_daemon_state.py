@@ -304,11 +304,6 @@ BAD_REPORTS = [
     pytest.param({"lon": 1_800_000_001}, "lat_lon_out_of_range", id="lon-beyond-180"),
     pytest.param({"altitude": 60_000_000}, "altitude_out_of_range", id="alt-60km"),
     pytest.param({"altitude": -2_000_000}, "altitude_out_of_range", id="alt-minus-2km"),
-    pytest.param({"heading": 36000}, "heading_out_of_range", id="heading-36000"),
-    pytest.param({"heading": 65535}, "heading_out_of_range", id="heading-max"),
-    pytest.param({"hor_velocity": 65535}, "speed_out_of_range", id="hor-655mps"),
-    pytest.param({"ver_velocity": 32767}, "speed_out_of_range", id="ver-up-327mps"),
-    pytest.param({"ver_velocity": -20000}, "speed_out_of_range", id="ver-down-200mps"),
     pytest.param({"ICAO_address": 0x1000000}, "bad_icao", id="icao-25-bits"),
     pytest.param({"tslc": 6}, "too_old", id="tslc-beyond-timeout"),
     pytest.param({"tslc": 255}, "too_old", id="tslc-max"),
@@ -340,6 +335,33 @@ def test_a_report_without_velocity_is_kept_still_and_counted():
     assert table.degraded == Counter({"no_velocity": 1})
 
 
+@pytest.mark.parametrize(
+    ("fields", "kept", "problem"),
+    [
+        pytest.param({"heading": 36000}, [0.0, 0.0, -2.0], "heading_out_of_range", id="hdg-36000"),
+        pytest.param({"heading": 65535}, [0.0, 0.0, -2.0], "heading_out_of_range", id="hdg-max"),
+        pytest.param({"hor_velocity": 65535}, [0.0, 0.0, -2.0], "speed_out_of_range", id="655mps"),
+        pytest.param(
+            {"ver_velocity": 32767}, [0.0, -14.7, 0.0], "vertical_speed_out_of_range", id="up-327"
+        ),
+        pytest.param(
+            {"ver_velocity": -20000}, [0.0, -14.7, 0.0], "vertical_speed_out_of_range", id="dn-200"
+        ),
+    ],
+)  # fmt: skip
+def test_a_report_with_an_impossible_velocity_keeps_its_position(fields, kept, problem):
+    """A receiver's "unknown" heading or speed must not hide an aircraft whose position is
+    good: the track is kept at zero velocity in that plane, like one without velocity."""
+    table = table_at(ORIGIN)
+    msg = adsb([0, 500, -150], [0, -14.7, -2.0], ORIGIN, **fields)
+    assert table.offer(msg, 1.0, None) is None
+    position, velocity = only_track(table, 1.0)
+    np.testing.assert_allclose(position, [0, 500, -150], atol=0.05)
+    np.testing.assert_allclose(velocity, kept, atol=0.005)
+    assert table.degraded == Counter({problem: 1})
+    assert not table.rejected
+
+
 def test_a_pressure_altitude_is_used_as_it_is_and_counted():
     table = table_at(ORIGIN)
     qnh = mavlink2.ADSB_ALTITUDE_TYPE_PRESSURE_QNH
@@ -356,15 +378,19 @@ def test_the_core_counts_traffic_rejections_by_reason():
     """Every rejection is counted; the first is reported on the link (then one per 2 s)."""
     core = ready_core()
     replies = []
-    for fields, count in (({"heading": 36000}, 2), ({"lat": 2_000_000_000}, 1), ({"tslc": 50}, 3)):
+    for fields, count in (
+        ({"altitude": -2_000_000}, 2),
+        ({"lat": 2_000_000_000}, 1),
+        ({"tslc": 50}, 3),
+    ):
         for _ in range(count):
             replies += core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, **fields))
     assert [(m.severity, m.text) for m in replies] == [
-        (mavlink2.MAV_SEVERITY_WARNING, f"RTA ignoring ADS-B {ICAO:06X}: heading_out_of_range")
+        (mavlink2.MAV_SEVERITY_WARNING, f"RTA ignoring ADS-B {ICAO:06X}: altitude_out_of_range")
     ]
     spoofed = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)
     assert core.handle(over_the_wire(spoofed, system_id=2, component_id=1)) == []
-    assert core.counters["adsb_heading_out_of_range"] == 2
+    assert core.counters["adsb_altitude_out_of_range"] == 2
     assert core.counters["adsb_lat_lon_out_of_range"] == 1
     assert core.counters["adsb_too_old"] == 3
     assert core.counters["spoofed_source"] == 1

@@ -61,12 +61,14 @@ DAEMON_REJECTIONS = (
     "setpoint_without_rates",
     "adsb_lat_lon_out_of_range",
     "adsb_altitude_out_of_range",
-    "adsb_heading_out_of_range",
-    "adsb_speed_out_of_range",
     "adsb_invalid_flags",
     "adsb_bad_icao",
     "adsb_too_old",
     "adsb_table_full",
+    # kept, at zero velocity in that plane: the position of such a report is good
+    "adsb_heading_out_of_range",
+    "adsb_speed_out_of_range",
+    "adsb_vertical_speed_out_of_range",
 )
 AUTOPILOT_REJECTIONS = (
     "wrong_source",

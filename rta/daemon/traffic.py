@@ -10,18 +10,21 @@ with constant velocity and dropped after ``rta.track_timeout_s`` without a repor
 Reports of the own aircraft (``vehicle.icao``: an ADS-B receiver hears the aircraft's
 own transponder) are counted as ``own_aircraft`` and not kept: that track would sit
 inside the aircraft's own collision sphere. Rejected and counted by reason: reports
-without valid coordinates or altitude,
-NaN-free but impossible values (latitude beyond 90 deg, altitude outside
-[-1 km, 50 km], heading >= 360 deg, speeds faster than any aircraft), a report
-from the far past, and a new track when the table is full and the newcomer is
-farther away than every track already held (a flood of far-away addresses cannot
-push out a nearby intruder). Reports without valid heading or speed are kept as
-tracks with zero velocity in that plane and counted as ``no_velocity`` (horizontal)
-or ``no_vertical_velocity``. A report whose ``altitude_type`` is not geometric (GNSS)
-is a barometric (QNH) altitude, which can differ from the geometric one by tens of
-metres (about 8 m per hPa of error in the pressure reference, plus the temperature's
-departure from the standard atmosphere); nothing on the link gives the correction,
-so it is used as it is and counted as ``pressure_altitude``.
+without valid coordinates or altitude, NaN-free but impossible positions (latitude
+beyond 90 deg, altitude outside [-1 km, 50 km]), a report from the far past, and a new
+track when the table is full and the newcomer is farther away than every track held
+(a flood of far-away addresses cannot push out a nearby intruder). Reports without
+valid heading or speed are kept as tracks with zero velocity in that plane and counted
+as ``no_velocity`` (horizontal) or ``no_vertical_velocity``; so are reports whose
+heading or speed is impossible (heading >= 360 deg, speeds faster than any aircraft),
+counted as ``heading_out_of_range``, ``speed_out_of_range`` or
+``vertical_speed_out_of_range``: their position is still good.
+
+A report whose ``altitude_type`` is not geometric (GNSS) is a barometric (QNH) altitude,
+which can differ from the geometric one by tens of metres (about 8 m per hPa of error in
+the pressure reference, plus the temperature's departure from the standard atmosphere);
+nothing on the link gives the correction, so it is used as it is and counted as
+``pressure_altitude``.
 
 Two aircraft may report one address (a transponder left at its factory address, or
 a forged report): a report further from the address's track than any aircraft could
@@ -215,37 +218,44 @@ class TrafficTable:
         altitude = msg.altitude / 1000.0
         if not ADSB_ALTITUDE_RANGE_M[0] <= altitude <= ADSB_ALTITUDE_RANGE_M[1]:
             return "altitude_out_of_range"
-        if msg.flags & _HORIZONTAL == _HORIZONTAL:
-            if msg.heading >= 36000:
-                return "heading_out_of_range"
-            if msg.hor_velocity / 100.0 > ADSB_MAX_HORIZONTAL_MPS:
-                return "speed_out_of_range"
-        if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID and (
-            abs(msg.ver_velocity / 100.0) > ADSB_MAX_VERTICAL_MPS
-        ):
-            return "speed_out_of_range"
         return None
 
     def _velocity_of(self, msg: mavlink2.MAVLink_message) -> tuple[np.ndarray, float]:
         """The report's NED velocity and how fast the aircraft may move beyond it (m/s).
 
-        The velocity is zero in a plane the report gives none for; the speed beyond it
-        is the fastest speed in those planes (0 when the report gives both).
+        The velocity is zero in a plane the report gives none for, or an impossible one
+        (a heading of 360 deg or more, a speed faster than any aircraft: a receiver's
+        "unknown" value); the speed beyond it is the fastest speed in those planes (0
+        when the report gives both). The position of such a report is still good:
+        refusing it whole left a real intruder out of the filter.
         """
         velocity = np.zeros(3)
         unknown_speed = 0.0
-        if msg.flags & _HORIZONTAL == _HORIZONTAL:
-            speed = msg.hor_velocity / 100.0
+        speed = msg.hor_velocity / 100.0
+        problem = None
+        if msg.flags & _HORIZONTAL != _HORIZONTAL:
+            problem = "no_velocity"
+        elif msg.heading >= 36000:
+            problem = "heading_out_of_range"
+        elif speed > ADSB_MAX_HORIZONTAL_MPS:
+            problem = "speed_out_of_range"
+        if problem is None:
             heading = math.radians(msg.heading / 100.0)
             velocity[0] = speed * math.cos(heading)
             velocity[1] = speed * math.sin(heading)
         else:
-            self.degraded["no_velocity"] += 1
+            self.degraded[problem] += 1
             unknown_speed += ADSB_MAX_HORIZONTAL_MPS
-        if msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID:
-            velocity[2] = -msg.ver_velocity / 100.0
+        climb = msg.ver_velocity / 100.0
+        problem = None
+        if not msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID:
+            problem = "no_vertical_velocity"
+        elif abs(climb) > ADSB_MAX_VERTICAL_MPS:
+            problem = "vertical_speed_out_of_range"
+        if problem is None:
+            velocity[2] = -climb
         else:
-            self.degraded["no_vertical_velocity"] += 1
+            self.degraded[problem] += 1
             unknown_speed += ADSB_MAX_VERTICAL_MPS
         return velocity, unknown_speed
 
