@@ -17,8 +17,9 @@ error puts into the velocity error is cancelled, and ``R`` converges to ``R_d`` 
 rate ``k_R`` (``R_d'`` is neglected; it is small on straight and piecewise-straight
 paths). Like a real autopilot it keeps to its own envelope: the commanded velocity
 ``v_c`` is limited to the speed range and to climb angles within the pitch limit,
-and ``R_d`` to a coordinated turn at the bank limit. Below the speed range it does not
-brake further (``A_T >= K_v (v_min - V)``), and with the commanded velocity straight
+and ``R_d`` to a coordinated turn at the bank limit. It brakes less and less towards
+the slow end of its speed range and not at all below it (``A_T >= K_v (v_min - V)``,
+continuous in ``V``), and with the commanded velocity straight
 behind, where ``M^-1`` gives no side to turn to, it turns right: tracking alone would
 brake the aircraft through the stall to a negative airspeed. Defaults ``K_r = 0.1 I``,
 ``K_v = 0.6 I`` (1/s), ``mu = 1e-4``, ``k_R = 2`` (1/s).
@@ -112,9 +113,10 @@ class VelocityTracker:
         forward, right, down = axes
         V_div = max(V, dubins.MIN_SPEED_MPS)
         A_T = _dot(forward, a_d)
-        slowest = self.speed_range_mps[0]
-        if V < slowest:  # a desired velocity behind asks to brake: never below the envelope
-            A_T = max(A_T, K_v * (slowest - V))
+        # a desired velocity behind asks to brake: less and less towards the envelope's
+        # slow end, none below it (continuous in V: a switch at the slow end made A_T
+        # jump between full braking and none from one setpoint to the next)
+        A_T = max(A_T, K_v * (self.speed_range_mps[0] - V))
         Q = -_dot(down, a_d) / V_div
         r_max = dubins.GRAVITY_MPS2 * math.sin(self.bank_max_rad) * abs(ct) / V_div
         lateral = _dot(right, a_d)

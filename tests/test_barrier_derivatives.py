@@ -16,7 +16,13 @@ from fixedwing import dubins
 from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.c3bf import EXIT_GAIN_PER_S, SPEED_EPS_MPS, CollisionCone
-from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
+from rta.barriers.envelope import (
+    ENVELOPE_ROW_NAMES,
+    KINEMATIC_ENVELOPE_ROW_NAMES,
+    FlightEnvelope,
+    envelope_rows,
+    kinematic_envelope_rows,
+)
 from rta.barriers.molnar import MolnarBarrier
 from rta.barriers.obstacles import ObstacleFamily
 from rta.barriers.relative import ObjectSet, ObjectState
@@ -291,6 +297,20 @@ def test_c3bf_at_small_relative_speed(speed):
         assert np.all(np.isfinite(row.Lg_h))
 
 
+def test_c3bf_regularisation_does_not_widen_the_cone_at_long_range():
+    """Head-on traffic on a track 60 m aside, 1.4 km out, closing at 45 m/s, r = 30 m: it
+    passes outside the cone (exact h = +43 m^2/s). The regularisation once lowered h by
+    eps * sqrt(|p|^2 - r^2) = 140 at any speed, and the filter turned away from it."""
+    p = np.array([[-60.0, 1400.0, 0.0]])
+    v = np.array([[0.0, -45.0, 0.0]])
+    r = 30.0
+    exact = float(p[0] @ v[0] + np.linalg.norm(v[0]) * math.sqrt(p[0] @ p[0] - r * r))
+    h = CollisionCone().value(p, v, np.array([r]), np.array([False]))[0][0]
+    assert exact == pytest.approx(43.38, abs=0.01)
+    s = math.sqrt(p[0] @ p[0] - r * r)
+    assert exact - 1.01 * SPEED_EPS_MPS**2 / (2 * 45.0) * s <= h <= exact  # 0.16 below
+
+
 @pytest.mark.parametrize("speed_mps", [2.0, 1.5])
 def test_rows_at_low_airspeed(speed_mps):
     rng = np.random.default_rng(SEED + 41)
@@ -387,6 +407,33 @@ def test_envelope_rows_match_finite_differences(index):
 
         row = assert_row_matches(row_at, x, random_input(rng))
         assert row.name == ENVELOPE_ROW_NAMES[index]
+
+
+@pytest.mark.parametrize("index", range(6), ids=KINEMATIC_ENVELOPE_ROW_NAMES)
+def test_kinematic_envelope_rows_match_finite_differences(index):
+    """With w = [A_T, Q, R] as inputs (the kinematic filter's model): V' = A_T, the Euler
+    rates of body rates (0, Q, R), position' = the velocity; the bank is held."""
+    rng = np.random.default_rng(SEED + 91 + index)
+    for _ in range(100):
+        x = random_aircraft(rng)
+        w = rng.uniform([-10, -0.5, -0.3], [10, 0.5, 0.3])
+        phi, theta = x[3], x[4]
+        xdot = np.zeros(7)
+        xdot[0:3] = dubins.velocity_ned(x)
+        xdot[4] = w[1] * math.cos(phi) - w[2] * math.sin(phi)
+        xdot[5] = (w[1] * math.sin(phi) + w[2] * math.cos(phi)) / math.cos(theta)
+        xdot[6] = w[0]
+
+        def h(xs, index=index):
+            return kinematic_envelope_rows(AircraftKinematics.from_state(xs), ENVELOPE)[index].h
+
+        delta = 1e-6
+        fd = (h(x + delta * xdot) - h(x - delta * xdot)) / (2 * delta)
+        row = kinematic_envelope_rows(AircraftKinematics.from_state(x), ENVELOPE)[index]
+        predicted = row.Lf_h + row.Lg_h @ w
+        scale = abs(row.Lf_h) + float(np.abs(row.Lg_h) @ np.abs(w)) + 1e-9
+        assert abs(predicted - fd) <= 2e-5 * scale + 1e-7, (predicted, fd, row)
+        assert row.name == KINEMATIC_ENVELOPE_ROW_NAMES[index]
 
 
 def test_envelope_rows_are_zero_on_their_limits():

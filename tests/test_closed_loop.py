@@ -19,7 +19,11 @@ import pytest
 from fixedwing.mission import Mission, load_mission
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
-from tests.support.missions import formation_inside_mission, tower_slalom_mission
+from tests.support.missions import (
+    formation_inside_mission,
+    tower_slalom_mission,
+    wall_sphere_mission,
+)
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.yaml"))
 SINGLE_OBJECT = [p for p in CONFIGS if "tower" not in p.stem and "multi" not in p.stem]
@@ -201,6 +205,20 @@ def test_towers_that_ask_for_opposite_turns_are_passed_one_after_the_other(filte
     assert result["min_clearance_m"] > margin - 0.1
     assert result["infeasible_steps"] < 100
     assert result["control_effort"] < 30.0
+
+
+def test_an_obstacle_too_tall_to_climb_over_is_turned_around():
+    """A 500 m sphere across the path, from below the floor to above the ceiling. The
+    yaw-rate reference's kinematic filter did not know the pitch and altitude limits: it
+    pitched up out of the cone, asked for no turn, and the main filter, which keeps those
+    limits, relaxed the obstacle row instead (a black-box audit: 2816 infeasible steps,
+    clearance 12.0 m against the 13.5 m margin). Now the reference turns."""
+    mission = wall_sphere_mission().with_filter("c3bf-backstep")
+    result = simulate(mission).result
+    assert result["collision"] is False
+    assert result["min_clearance_m"] > mission.rta.margin_m - 0.5
+    assert result["infeasible_steps"] < 300
+    assert result["control_effort"] < 200.0
 
 
 @pytest.mark.parametrize("turn", ["left", "right"])

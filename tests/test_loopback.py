@@ -17,7 +17,11 @@ from rta.cli import main
 from rta.loopback import run_loopback
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
-from tests.support.missions import formation_inside_mission, tower_slalom_mission
+from tests.support.missions import (
+    formation_inside_mission,
+    tower_slalom_mission,
+    wall_sphere_mission,
+)
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 SEED = sorted(CONFIGS.glob("seed-*-170.yaml"))
@@ -140,13 +144,19 @@ def test_over_udp_an_aircraft_inside_a_collision_sphere_leaves_it(tmp_path):
     assert result["max_path_deviation_m"] > 10.0  # it moved away from the wingman
 
 
-def test_towers_asking_for_opposite_turns_over_udp(tmp_path):
-    """The in-process slalom test's flight as two processes: cleared, as ``rta sim`` flies it."""
-    mission = tower_slalom_mission().with_filter("c3bf-backstep")
+@pytest.mark.parametrize(
+    ("make_mission", "below_margin_m"),
+    [(tower_slalom_mission, 0.1), (wall_sphere_mission, 0.5)],
+    ids=["towers-asking-for-opposite-turns", "sphere-too-tall-to-climb-over"],
+)
+def test_backstepped_avoidance_over_udp_flies_as_in_process(make_mission, below_margin_m, tmp_path):
+    """The in-process slalom and wall-sphere flights (``test_closed_loop``) as two
+    processes: cleared, as ``rta sim`` flies them."""
+    mission = make_mission().with_filter("c3bf-backstep")
     result = run_loopback(mission, tmp_path).result
     expected = simulate(mission).result
     assert result["collision"] is False
-    assert result["min_clearance_m"] > mission.rta.margin_m - 0.1
+    assert result["min_clearance_m"] > mission.rta.margin_m - below_margin_m
     assert result["rta_missed_steps"] == 0 and result["failsafe_events"] == 0
     assert result["infeasible_steps"] == expected["infeasible_steps"]
     assert result["max_path_deviation_m"] == pytest.approx(

@@ -7,10 +7,15 @@ points outside the cone of directions that lead into the collision sphere. Its
 
 Singular points (DESIGN.md section 4) have defined behaviour:
 
-- ``|v| -> 0``: ``|v|`` is replaced by ``sqrt(|v|^2 + eps^2) - eps`` with
+- ``|v| -> 0``: ``|v|`` is replaced by ``|v|^2 / sqrt(|v|^2 + eps^2)`` with
   :data:`SPEED_EPS_MPS`. It is smooth at ``v = 0`` and never larger than ``|v|``,
   so the regularised ``h`` is never larger than the exact one: the regularisation
-  only adds margin.
+  only adds margin. It is within ``eps^2 / (2 |v|)`` of ``|v|``, so the margin is
+  felt only at small relative speeds. The former ``sqrt(|v|^2 + eps^2) - eps`` was
+  about ``eps`` short at every speed and lowered ``h`` by ``eps s``, which grows
+  with the range: at 1.4 km it widened the cone by 3.8 deg at a 45 m/s closing
+  speed, and the filter turned away from traffic that would pass at twice the
+  collision radius.
 - ``|p| <= r`` (already inside the collision sphere): the cone is undefined. The row
   becomes ``h = p.v / |p| + k (|p| - r)`` (m/s; ``k`` = :data:`EXIT_GAIN_PER_S`): the
   range rate, less ``k`` times the depth inside. It is negative until the range opens
@@ -62,11 +67,14 @@ def cone_value(
     clearance_sq = row_dot(p, p) - r * r
     inside = clearance_sq <= (1e-9 * np.maximum(r, 1.0)) ** 2
     s = np.sqrt(np.where(inside, 1.0, clearance_sq))
-    speed_reg = np.sqrt(row_dot(v, v) + SPEED_EPS_MPS**2)
-    speed = speed_reg - SPEED_EPS_MPS
+    speed_sq = row_dot(v, v)
+    eps_sq = SPEED_EPS_MPS**2
+    root = np.sqrt(speed_sq + eps_sq)
+    speed = speed_sq / root
     h = row_dot(p, v) + speed * s
     dh_dp = v + (speed / s)[:, None] * p
-    dh_dv = p + (s / speed_reg)[:, None] * v
+    # d(speed)/dv = v (|v|^2 + 2 eps^2) / root^3
+    dh_dv = p + (s * (speed_sq + 2.0 * eps_sq) / root**3)[:, None] * v
     if inside.any():
         flat = None if horizontal is None else horizontal[inside]
         radius = np.broadcast_to(r, inside.shape)[inside]

@@ -29,7 +29,14 @@ import numpy as np
 
 from rta.barriers.base import AircraftKinematics, RowBlock
 
-__all__ = ["ENVELOPE_PRIORITY", "ENVELOPE_ROW_NAMES", "FlightEnvelope", "envelope_rows"]
+__all__ = [
+    "ENVELOPE_PRIORITY",
+    "ENVELOPE_ROW_NAMES",
+    "KINEMATIC_ENVELOPE_ROW_NAMES",
+    "FlightEnvelope",
+    "envelope_rows",
+    "kinematic_envelope_rows",
+]
 
 ENVELOPE_PRIORITY = 1.0e3
 
@@ -68,6 +75,11 @@ class FlightEnvelope:
         a = self.attitude_gamma
         return np.array([gamma, gamma, a, a, a, a, gamma, gamma])
 
+    def kinematic_row_gammas(self, gamma: float) -> np.ndarray:
+        """Class-K gain of each row of :func:`kinematic_envelope_rows` (1/s), shape (6,)."""
+        a = self.attitude_gamma
+        return np.array([gamma, gamma, a, a, gamma, gamma])
+
 
 ENVELOPE_ROW_NAMES = (
     "speed-min",
@@ -86,6 +98,28 @@ _NOT_VIOLATED = np.zeros(len(ENVELOPE_ROW_NAMES), dtype=bool)
 _NOT_VIOLATED.setflags(write=False)
 
 
+def _values(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> tuple[list[float], float]:
+    """``h`` of the eight rows (:data:`ENVELOPE_ROW_NAMES` order) and the climb rate (m/s)."""
+    x = aircraft.x
+    V, phi, theta = float(x[6]), float(x[3]), float(x[4])
+    T = envelope.altitude_lookahead_s
+    climb = V * math.sin(theta)
+    altitude = aircraft.altitude_m
+    v_min, v_max = envelope.speed_mps
+    floor, ceiling = envelope.altitude_m
+    values = [
+        V - v_min,
+        v_max - V,
+        envelope.bank_rad - phi,
+        envelope.bank_rad + phi,
+        envelope.pitch_rad - theta,
+        envelope.pitch_rad + theta,
+        altitude - floor + T * climb,
+        ceiling - altitude - T * climb,
+    ]
+    return values, climb
+
+
 def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> RowBlock:
     """The eight envelope rows, in the order of :data:`ENVELOPE_ROW_NAMES`.
 
@@ -95,30 +129,16 @@ def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> Row
     All eight are computed in one pass: this runs at every setpoint.
     """
     x = aircraft.x
-    V, phi, theta = float(x[6]), float(x[3]), float(x[4])
+    V, theta = float(x[6]), float(x[4])
     f_phi, f_theta = float(aircraft.drift[3]), float(aircraft.drift[4])
     g_phi = aircraft.input_matrix[3].tolist()
     g_theta = aircraft.input_matrix[4].tolist()
     T = envelope.altitude_lookahead_s
     st, ct = math.sin(theta), math.cos(theta)
-    climb = V * st
+    values, climb = _values(aircraft, envelope)
     floor_Lf = climb + T * V * ct * f_theta
     floor_Lg = [T * (st + V * ct * g_theta[0]), T * V * ct * g_theta[1], T * V * ct * g_theta[2]]
-    altitude = aircraft.altitude_m
-    v_min, v_max = envelope.speed_mps
-    floor, ceiling = envelope.altitude_m
-    h = np.array(
-        [
-            V - v_min,
-            v_max - V,
-            envelope.bank_rad - phi,
-            envelope.bank_rad + phi,
-            envelope.pitch_rad - theta,
-            envelope.pitch_rad + theta,
-            altitude - floor + T * climb,
-            ceiling - altitude - T * climb,
-        ]
-    )
+    h = np.array(values)
     Lf = np.array([0.0, 0.0, -f_phi, f_phi, -f_theta, f_theta, floor_Lf, -floor_Lf])
     Lg = np.array(
         [
@@ -133,3 +153,50 @@ def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> Row
         ]
     )
     return RowBlock(ENVELOPE_ROW_NAMES, h, Lf, Lg, _PRIORITY, _NOT_VIOLATED)
+
+
+#: The rows of :func:`kinematic_envelope_rows`: the envelope's without the bank's.
+KINEMATIC_ENVELOPE_ROW_NAMES = tuple(n for n in ENVELOPE_ROW_NAMES if not n.startswith("bank"))
+_KINEMATIC_SUBSET = [ENVELOPE_ROW_NAMES.index(n) for n in KINEMATIC_ENVELOPE_ROW_NAMES]
+_KINEMATIC_ROWS = len(KINEMATIC_ENVELOPE_ROW_NAMES)
+
+
+def kinematic_envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> RowBlock:
+    """The envelope's speed, pitch and altitude rows in ``w = [A_T, Q, R]`` (the kinematic filter).
+
+    The same barriers as :func:`envelope_rows`, for the kinematic-level filter of
+    :mod:`rta.filter.kinematic`, whose inputs are ``A_T`` and the body pitch and yaw
+    rates: ``V' = A_T``, ``theta' = cos(phi) Q - sin(phi) R`` and the climb rate's
+    ``(V sin(theta))' = A_T sin(theta) + V cos(theta) theta'``. The bank rows have no
+    counterpart (the bank is not a state of that filter: ``R`` is bounded instead).
+    Without them, that filter pitched up out of a cone the aircraft could not climb
+    out of (pitch limit, ceiling), asked for no turn, and the backstepped filter
+    relaxed the obstacle instead of turning.
+    """
+    x = aircraft.x
+    V, phi, theta = float(x[6]), float(x[3]), float(x[4])
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    T = envelope.altitude_lookahead_s
+    floor_Lg = [T * st, T * V * ct * cp, -T * V * ct * sp]
+    values, climb = _values(aircraft, envelope)
+    h = np.array([values[i] for i in _KINEMATIC_SUBSET])
+    Lf = np.array([0.0, 0.0, 0.0, 0.0, climb, -climb])
+    Lg = np.array(
+        [
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, -cp, sp],
+            [0.0, cp, -sp],
+            floor_Lg,
+            [-g for g in floor_Lg],
+        ]
+    )
+    return RowBlock(
+        KINEMATIC_ENVELOPE_ROW_NAMES,
+        h,
+        Lf,
+        Lg,
+        _PRIORITY[:_KINEMATIC_ROWS],  # read-only views: every row has the same
+        _NOT_VIOLATED[:_KINEMATIC_ROWS],
+    )

@@ -2,24 +2,25 @@
 
 Treats ``w = [A_T, Q, R]`` as the inputs, with ``v' = M(x) w`` (DESIGN.md section 2),
 and solves the same kind of CBF-QP as the main filter over the obstacle barriers'
-kinematic rows and the speed limits, inside the box ``A_T`` and ``Q`` limits and
+kinematic rows and the envelope's speed, pitch and altitude rows
+(:func:`~rta.barriers.envelope.kinematic_envelope_rows`, with the main filter's
+priorities and gains), inside the box ``A_T`` and ``Q`` limits and
 ``|R| <= g sin(phi_max) cos(theta) / V`` (a coordinated turn at the bank limit).
 Its ``R`` is the yaw rate that keeps every object outside its cone if the aircraft
 could produce it at once; the backstepped barrier then makes ``P`` steer ``R`` to
 it. Because ``R`` is an input here, this filter can turn the aircraft sideways,
-which the naive cone cannot.
+which the naive cone cannot; because it keeps the envelope, it turns when climbing
+or slowing out of the cone would break a limit the main filter keeps.
 """
 
 import numpy as np
 
 from rta.barriers.base import AircraftKinematics, RowBlock
+from rta.barriers.envelope import FlightEnvelope, kinematic_envelope_rows
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.solve import StepSolution, solve_cbf_qp
 
 __all__ = ["SafeYawRate"]
-
-_SPEED_ROW_NAMES = ("speed-min", "speed-max")
-_SPEED_LG = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
 
 
 class SafeYawRate:
@@ -29,10 +30,8 @@ class SafeYawRate:
     ----------
     accel_mps2, pitch_rate_radps : tuple of float
         Bounds of ``A_T`` and ``Q``.
-    bank_max_rad : float
-        Bank limit that bounds ``R``.
-    speed_mps : tuple of float
-        Speed limits, kept as rows ``V - V_min >= 0`` and ``V_max - V >= 0``.
+    envelope : FlightEnvelope
+        The limits kept (speed, pitch, altitude rows) and the bank limit that bounds ``R``.
     weights : numpy.ndarray, shape (3,)
         Weights on ``(A_T, Q, R)``.
     slack_weight, gamma : float
@@ -43,19 +42,18 @@ class SafeYawRate:
         self,
         accel_mps2: tuple[float, float],
         pitch_rate_radps: tuple[float, float],
-        bank_max_rad: float,
-        speed_mps: tuple[float, float],
+        envelope: FlightEnvelope,
         weights: np.ndarray,
         slack_weight: float,
         gamma: float,
     ) -> None:
         self.accel_mps2 = accel_mps2
         self.pitch_rate_radps = pitch_rate_radps
-        self.bank_max_rad = bank_max_rad
-        self.speed_mps = speed_mps
+        self.envelope = envelope
         self.weights = weights
         self.slack_weight = slack_weight
         self.gamma = gamma
+        self._envelope_gammas = envelope.kinematic_row_gammas(gamma)
         self._solver = PiqpDense()
 
     def solve(
@@ -66,25 +64,17 @@ class SafeYawRate:
         ``result.u[2]`` is ``R*`` (rad/s). The rows come from
         :meth:`~rta.barriers.obstacles.ObstacleEvaluation.kinematic`.
         """
-        r_max = aircraft.max_yaw_rate_radps(self.bank_max_rad)
+        r_max = aircraft.max_yaw_rate_radps(self.envelope.bank_rad)
         w_min = np.array([self.accel_mps2[0], self.pitch_rate_radps[0], -r_max])
         w_max = np.array([self.accel_mps2[1], self.pitch_rate_radps[1], r_max])
-        V = float(aircraft.x[6])
-        speed = RowBlock(
-            _SPEED_ROW_NAMES,
-            np.array([V - self.speed_mps[0], self.speed_mps[1] - V]),
-            np.zeros(2),
-            _SPEED_LG,
-            np.ones(2),
-            np.zeros(2, dtype=bool),
-        )
+        gammas = np.concatenate([np.full(len(kinematic_rows), self.gamma), self._envelope_gammas])
         return solve_cbf_qp(
             self._solver,
-            RowBlock.concat([kinematic_rows, speed]),
+            RowBlock.concat([kinematic_rows, kinematic_envelope_rows(aircraft, self.envelope)]),
             w_des,
             w_min,
             w_max,
             self.weights,
             self.slack_weight,
-            self.gamma,
+            gammas,
         )

@@ -201,8 +201,7 @@ class SafetyFilter:
         self._kinematic = SafeYawRate(
             accel_mps2=(float(s.u_min[0]), float(s.u_max[0])),
             pitch_rate_radps=(float(s.u_min[2]), float(s.u_max[2])),
-            bank_max_rad=s.envelope.bank_rad,
-            speed_mps=s.envelope.speed_mps,
+            envelope=s.envelope,
             weights=s.weights[[0, 2, 1]],
             slack_weight=s.slack_weight,
             gamma=s.gamma,

@@ -142,13 +142,14 @@ def snapshot(total: int, nearby: int, seed: int = 0) -> TrafficSnapshot:
 def mild_threat(state: np.ndarray = STATE) -> tuple[np.ndarray, np.ndarray]:
     """One crossing intruder whose cone row is violated but fixable inside the input box.
 
-    It starts 600 m south and 180 m east of the own aircraft and is aimed 250 m north
+    It starts 600 m south and 180 m east of the own aircraft and is aimed 100 m north
     of where the own aircraft will be in 30 s. The seed paper's closed form then needs
     no bound, so it can be compared with the QP solvers. Returns
     ``(position_ned_m, velocity_ned_mps)``.
     """
     own = state[0:3]
     lead_s = 30.0
-    target = own + lead_s * dubins.velocity_ned(state) + np.array([250.0, 0.0, 0.0])
+    # 250 m until the cone's regularisation stopped widening it at range (2026-12-18)
+    target = own + lead_s * dubins.velocity_ned(state) + np.array([100.0, 0.0, 0.0])
     position = own + np.array([-600.0, 180.0, 0.0])
     return position, (target - position) / lead_s

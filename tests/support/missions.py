@@ -21,6 +21,7 @@ from pathlib import Path
 from fixedwing.mission import (
     CylinderObstacle,
     Mission,
+    SphereObstacle,
     TrafficAircraft,
     load_mission,
     parse_mission,
@@ -32,6 +33,7 @@ __all__ = [
     "fuzz_mission",
     "soak_mission",
     "tower_slalom_mission",
+    "wall_sphere_mission",
 ]
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -173,6 +175,24 @@ def tower_slalom_mission(offset_m: float = 5.0, duration_s: float = 45.0) -> Mis
         update={
             "name": "tower-slalom",
             "obstacles": towers,
+            "sim": base.sim.model_copy(update={"duration_s": duration_s}),
+        }
+    )
+
+
+def wall_sphere_mission(duration_s: float = 90.0) -> Mission:
+    """``uav-tower-25`` with a 500 m sphere on its path instead of the tower, 1.2 km east.
+
+    The sphere reaches from below the floor to above the ceiling: the aircraft cannot
+    climb over it within its envelope and must turn.
+    """
+    base = load_mission(CONFIGS / "uav-tower-25.yaml")
+    down = base.vehicle.initial.position_ned_m[2]
+    sphere = SphereObstacle(kind="sphere", center_ned_m=(0.0, 1200.0, down), radius_m=500.0)
+    return base.model_copy(
+        update={
+            "name": "wall-sphere",
+            "obstacles": [sphere],
             "sim": base.sim.model_copy(update={"duration_s": duration_s}),
         }
     )
