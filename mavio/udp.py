@@ -5,9 +5,11 @@
 sender). Learning peers only from accepted traffic means that, with signing on,
 nobody without the key can add themselves or push a genuine peer out of the
 bounded table. ``udpout`` sends to ``HOST:PORT`` from the start, before it has
-heard anything, and receives replies on the same socket. Both accept datagrams
-from any sender, as pymavlink does: signing, not the source address, is what
-authenticates a message.
+heard anything, and receives replies on the same socket, bound to the address of
+the interface that leads to ``HOST`` (127.0.0.1 for a loopback destination), so
+that a link to a local autopilot is not open to other hosts; pymavlink binds every
+interface. Both accept datagrams from any sender that can reach them, as pymavlink
+does: signing, not the source address, is what authenticates a message.
 """
 
 import collections
@@ -96,6 +98,21 @@ class PeerTable:
         return len(self._heard_s)
 
 
+def _interface_towards(destination: Address) -> str:
+    """The local address the kernel sends from to reach ``destination`` (any if unknown).
+
+    A connected UDP socket sends nothing: connecting only asks for the route.
+    """
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect(destination)
+        return probe.getsockname()[0]
+    except OSError:  # no route yet, or a broadcast address: every interface, as before
+        return "0.0.0.0"
+    finally:
+        probe.close()
+
+
 def _resolve(url: EndpointUrl) -> Address:
     try:
         info = socket.getaddrinfo(url.host, url.port, socket.AF_INET, socket.SOCK_DGRAM)
@@ -141,7 +158,7 @@ class UdpSocket(Transport):
                 bind_to = _resolve(url)
             else:
                 self._destination = _resolve(url)
-                bind_to = ("0.0.0.0", 0)
+                bind_to = (_interface_towards(self._destination), 0)
             self._sock.bind(bind_to)
         except EndpointError:
             self._sock.close()

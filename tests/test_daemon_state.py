@@ -325,6 +325,17 @@ def test_reports_before_the_origin_is_known_are_rejected():
     assert table.rejected == Counter({"no_origin": 1})
 
 
+def test_reports_before_the_vehicle_clock_is_known_are_rejected():
+    """GPS_GLOBAL_ORIGIN has no time stamp: a report right after it had nothing to be
+    stamped with (minus infinity), and the address's next report was refused as a third
+    position (a black-box audit)."""
+    table = table_at(ORIGIN)
+    msg = adsb([0, 500, -150], [0, -14.7, 0], ORIGIN)
+    assert table.offer(msg, -math.inf, None) == "no_clock"
+    assert table.rejected == Counter({"no_clock": 1}) and len(table) == 0
+    assert table.offer(msg, 0.2, None) is None and len(table) == 1
+
+
 def test_a_report_without_velocity_is_kept_still_and_counted():
     table = table_at(ORIGIN)
     flags = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_VELOCITY
@@ -420,6 +431,8 @@ def vfr_hud(airspeed=25.0):
         (attitude(1000, yaw=math.inf), "attitude_non_finite"),
         (attitude(1000, pitch=1.6), "attitude_out_of_range"),
         (attitude(1000, roll=-3.2), "attitude_out_of_range"),
+        (attitude(1000, yaw=1e30), "attitude_out_of_range"),
+        (attitude(1000, yaw=-100.0), "attitude_out_of_range"),
         (position(1000, x=math.nan), "position_non_finite"),
         (position(1000, z=-math.inf), "position_non_finite"),
         (position(1000, y=2.0e7), "position_out_of_range"),
@@ -956,7 +969,8 @@ def test_inside_a_collision_sphere_every_setpoint_says_separation_is_lost():
     assert result.violated and result.inside == (name,)
     assert core.counters["inside_collision_sphere"] == 150
     assert core.summary()["inside_collision_sphere"] == 150
-    assert [m.text for m in statustexts] == [f"RTA separation lost: inside {name}"] * 2
+    short = f"icao-{ICAO:06X}"  # the object, without the filter's name: it fits 50 bytes
+    assert [m.text for m in statustexts] == [f"RTA separation lost: inside {short}"] * 2
     assert {m.severity for m in statustexts} == {mavlink2.MAV_SEVERITY_CRITICAL}
 
 
@@ -1085,11 +1099,24 @@ def test_a_setpoint_overtaken_by_a_newer_one_is_not_answered():
     answer and replace it; one stamped the same is a retransmission and is answered."""
     core = ready_core(t_ms=1000)
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1040)))
-    assert core.handle(setpoint(1020)) == [], "late: no answer, no report"
-    assert core.counters["setpoint_out_of_order"] == 1
+    late = core.handle(setpoint(1020))
+    assert kinds(late) == ["STATUSTEXT"], "late: no answer, but a reason"
+    assert late[0].text == "RTA ignoring setpoint: stamp 0.02 s behind"
+    assert core.handle(setpoint(1030)) == [], "reported at most every 2 s"
+    assert core.counters["setpoint_out_of_order"] == 2
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1040))), "a retransmission"
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1060)))
     assert core.counters["setpoints_answered"] == 3
+
+
+def test_a_setpoint_stamped_ahead_of_the_clock_is_refused_with_a_reason():
+    """Refused for its time stamp, it went unanswered without a word (a black-box audit:
+    100 setpoints refused, no STATUSTEXT, until the autopilot's own failsafe acted)."""
+    core = ready_core(t_ms=1000)
+    replies = core.handle(setpoint(2500))
+    assert core.counters["clock_ahead"] == 1
+    assert kinds(replies) == ["STATUSTEXT"]
+    assert replies[0].text == "RTA ignoring setpoint: stamp 1.50 s ahead"
 
 
 def test_after_a_reboot_the_new_clocks_setpoints_are_answered():
@@ -1289,7 +1316,7 @@ def test_inline_setpoints_for_another_vehicle_are_dropped():
 def test_inline_late_controller_setpoints_are_refused_but_a_restarted_controller_is_served():
     core = inline_core()
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(50_000)))
-    assert core.handle_upstream(controller_setpoint(49_990)) == []
+    assert kinds(core.handle_upstream(controller_setpoint(49_990))) == ["STATUSTEXT"]
     assert core.counters["setpoint_out_of_order"] == 1
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(50_000)))
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(120))), (

@@ -64,6 +64,14 @@ def test_udpin_udpout_round_trip_both_ways(endpoints):
     assert client.counters["rx_messages"] == server.counters["rx_messages"] == 1
 
 
+def test_udpout_to_a_loopback_address_listens_on_loopback_only(endpoints):
+    """A link to a local autopilot must not take datagrams from other hosts (a black-box
+    audit found the socket bound to every interface, 0.0.0.0, as pymavlink binds it)."""
+    server = endpoints("udpin:127.0.0.1:0", 1, 1)
+    client = endpoints(f"udpout:127.0.0.1:{server.local_address[1]}", 1, 191)
+    assert client.local_address[0] == "127.0.0.1"
+
+
 def test_mav_send_helpers_go_through_the_endpoint(endpoints):
     server = endpoints("udpin:127.0.0.1:0")
     client = endpoints(f"udpout:127.0.0.1:{server.local_address[1]}", 1, 191)

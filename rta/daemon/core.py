@@ -42,7 +42,7 @@ import logging
 import math
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -99,6 +99,16 @@ class Answer:
     def __init__(self, setpoint: DesiredSetpoint, result: FilterResult) -> None:
         self.setpoint = setpoint
         self.result = result
+
+
+def _short_names(row_names: Iterable[str]) -> str:
+    """The objects of barrier rows, for a STATUSTEXT's 50 bytes.
+
+    ``c3bf:icao-A1B2C3+backstep`` is ``icao-A1B2C3``: the filter's name and the
+    backstep cut the object's own name off ("...inside c3bf:icao-ABC123+backs"). Rows
+    that are not an object's (``bank-max``) keep their names.
+    """
+    return ", ".join(name.split(":", 1)[-1].split("+", 1)[0] for name in row_names)
 
 
 class RTACore:
@@ -175,6 +185,8 @@ class RTACore:
                     f"{kind} at {time_boot_ms / 1000:.3f} s ignored: the autopilot's clock "
                     f"is at {self.own.latest_vehicle_time_s:.3f} s",
                 )
+                if kind == self.source.message_type:
+                    return self._stamp_refused(time_boot_ms)
                 return []
             if clock == "reset":
                 # a restarted estimator sets its origin again, wherever the aircraft is now
@@ -243,7 +255,7 @@ class RTACore:
                 f"{kind} at {setpoint.time_boot_ms / 1000:.3f} s ignored: "
                 f"one at {newest_ms / 1000:.3f} s came first",
             )
-            return []
+            return self._stamp_refused(setpoint.time_boot_ms, newest_ms)
         self._newest_setpoint_ms = setpoint.time_boot_ms
         if vehicle_ms is None:
             return self.hold("no_state", "no autopilot telemetry yet")
@@ -251,13 +263,39 @@ class RTACore:
             setpoint = dataclasses.replace(setpoint, time_boot_ms=vehicle_ms)
         return self.answer(setpoint)
 
+    def _stamp_refused(
+        self, stamp_ms: int, newest_ms: int | None = None
+    ) -> list[mavlink2.MAVLink_message]:
+        """Say (at most every 2 s) that a setpoint went unanswered for its time stamp.
+
+        ``stamp_ms`` against ``newest_ms``, or the vehicle clock when not given. Without
+        it, a clock that jumps, or a reboot less than 2 s back, left the autopilot with
+        no answer and the operator with no reason until its own failsafe acted.
+        """
+        latest_s = self.own.latest_vehicle_time_s
+        if newest_ms is None:
+            if not math.isfinite(latest_s):
+                return []
+            newest_ms = round(latest_s * 1000.0)
+        if not self._report_due("setpoint_stamp", newest_ms):
+            return []
+        offset_s = (stamp_ms - newest_ms) / 1000.0
+        side = "ahead" if offset_s > 0 else "behind"
+        return [
+            self.status(
+                mavlink2.MAV_SEVERITY_CRITICAL,
+                f"RTA ignoring setpoint: stamp {abs(offset_s):.2f} s {side}",
+            )
+        ]
+
     def _traffic(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
         """Offer an ADS-B report to the table; a rejected aircraft is reported on the link.
 
         The operator hears of traffic the RTA cannot protect against (at most one
-        STATUSTEXT every 2 s of vehicle time); reports before the NED origin is known
-        are only counted, since the hold already says the RTA is waiting for it, and so
-        are the own aircraft's (``vehicle.icao``), which are expected.
+        STATUSTEXT every 2 s of vehicle time); reports before the NED origin or the
+        vehicle clock is known are only counted, since the hold already says the RTA is
+        waiting for them, and so are the own aircraft's (``vehicle.icao``), which are
+        expected.
         """
         if msg.get_srcSystem() != self.system_id:
             self.count("spoofed_source", f"ADSB_VEHICLE from system {msg.get_srcSystem()}")
@@ -268,7 +306,7 @@ class RTACore:
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
-            reported = reason not in ("no_origin", "own_aircraft") and math.isfinite(now)
+            reported = reason not in ("no_origin", "no_clock", "own_aircraft")
             if reported and self._report_due("adsb_rejected", round(now * 1000.0)):
                 text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
                 return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
@@ -379,13 +417,15 @@ class RTACore:
             self.counters["interventions"] += 1
             # a filter that toggles at every setpoint would otherwise report every other one
             if not self._intervening and self._report_due("intervening", setpoint.time_boot_ms):
-                names = ", ".join(r.name for r in result.active_rows[:3]) or result.status
+                names = _short_names(r.name for r in result.active_rows[:3]) or result.status
                 out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
         self._intervening = result.intervened
         if result.violated:
-            text = f"RTA separation lost: inside {', '.join(result.inside)}"
-            self.count("inside_collision_sphere", text)
+            self.count(
+                "inside_collision_sphere", f"RTA separation lost: inside {', '.join(result.inside)}"
+            )
             if self._report_due("inside_collision_sphere", setpoint.time_boot_ms):
+                text = f"RTA separation lost: inside {_short_names(result.inside)}"
                 out.append(self.status(mavlink2.MAV_SEVERITY_CRITICAL, text))
         return out
 

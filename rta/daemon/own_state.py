@@ -187,7 +187,13 @@ class OwnState:
             angles = (float(msg.roll), float(msg.pitch), float(msg.yaw))
             if not all(math.isfinite(v) for v in angles):
                 return self._reject("attitude_non_finite")
-            if abs(angles[0]) > math.pi + 1e-6 or abs(angles[1]) > math.pi / 2 + 1e-6:
+            # MAVLink gives each angle in [-pi, pi] (pitch in [-pi/2, pi/2]); a yaw beyond
+            # two turns is no heading at all (a yaw of 1e30 was believed)
+            if (
+                abs(angles[0]) > math.pi + 1e-6
+                or abs(angles[1]) > math.pi / 2 + 1e-6
+                or abs(angles[2]) > 2.0 * math.tau
+            ):
                 return self._reject("attitude_out_of_range")
             t = msg.time_boot_ms / 1000.0
             if self._attitude is not None and t < self._attitude[0]:

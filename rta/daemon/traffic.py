@@ -130,10 +130,17 @@ class TrafficTable:
     def offer(
         self, msg: mavlink2.MAVLink_message, t_s: float, own_position_ned_m: np.ndarray | None
     ) -> str | None:
-        """Take one ADSB_VEHICLE received at vehicle time ``t_s``; returns the rejection reason."""
+        """Take one ADSB_VEHICLE received at vehicle time ``t_s``; returns the rejection reason.
+
+        ``t_s`` is not finite before the autopilot's first time-stamped message: the
+        report is refused as ``no_clock`` (a stamp of minus infinity made the address's
+        next report a third position and the track expire at once).
+        """
         reason = self._check(msg)
         if reason is None and self.origin is None:
             reason = "no_origin"
+        if reason is None and not math.isfinite(t_s):
+            reason = "no_clock"  # nothing to stamp it with: no time-stamped message yet
         if reason is not None:
             self.rejected[reason] += 1
             return reason
