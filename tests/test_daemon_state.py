@@ -336,6 +336,15 @@ def test_reports_before_the_vehicle_clock_is_known_are_rejected():
     assert table.offer(msg, 0.2, None) is None and len(table) == 1
 
 
+def test_a_bad_report_before_the_vehicle_clock_is_counted_and_not_reported():
+    """Refused for its own fields before any time-stamped message: no 2 s report clock yet."""
+    core = RTACore(load_mission(MISSION_PATH))
+    for msg in origin_messages():
+        core.handle(msg)
+    assert core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, flags=0)) == []
+    assert core.counters["adsb_invalid_flags"] == 1
+
+
 def test_a_report_without_velocity_is_kept_still_and_counted():
     table = table_at(ORIGIN)
     flags = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_VELOCITY

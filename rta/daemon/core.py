@@ -306,8 +306,12 @@ class RTACore:
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
             self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
-            reported = reason not in ("no_origin", "no_clock", "own_aircraft")
-            if reported and self._report_due("adsb_rejected", round(now * 1000.0)):
+            expected = reason in ("no_origin", "no_clock", "own_aircraft")
+            if (
+                not expected
+                and math.isfinite(now)  # no vehicle time yet: nothing to rate-limit it by
+                and self._report_due("adsb_rejected", round(now * 1000.0))
+            ):
                 text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
                 return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
         elif self.traffic.rejected["evicted_far_track"] > evicted:
