@@ -245,6 +245,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FixedWingError as exc:
         log.error("%s", exc)
         return 1
+    except OSError as exc:  # e.g. a disk that filled up while the result was written
+        log.error("%s", exc)
+        return 1
     except KeyboardInterrupt:
         return 130
     except _Terminated:

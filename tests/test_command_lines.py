@@ -344,3 +344,17 @@ def test_sigterm_to_loopback_stops_both_of_its_processes(tmp_path):
         for pid in children:  # only if the test failed: never leave them running
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+def test_a_result_that_cannot_be_written_after_the_flight_fails_the_run_cleanly(
+    tmp_path, monkeypatch, caplog
+):
+    """Checked writable before the flight, the disk can still fill up during it."""
+
+    def full_disk(result: dict, path) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr("sim_autopilot.metrics.write_result", full_disk)
+    result = tmp_path / "result.json"
+    assert rta_main(["sim", "--config", str(short_seed(tmp_path)), "--result", str(result)]) == 1
+    assert "No space left on device" in caplog.text
