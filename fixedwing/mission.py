@@ -393,7 +393,7 @@ class RTA(_Section):
     filter: Literal[FILTER_NAMES] = Field(
         "c3bf", description="none | c3bf | c3bf-backstep | c3bf-backstep-nominal | molnar"
     )
-    gamma: Annotated[Positive, Field(le=1000.0)] = Field(
+    gamma: _within(1.0e-3, 1000.0) = Field(
         1.0, description="class-K gain, alpha(h) = gamma h (1/s)"
     )
     lambda_: _within(1.0e-8, 1.0e6) = Field(
@@ -425,7 +425,7 @@ class RTA(_Section):
     altitude_lookahead_s: Lookahead = Field(
         10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
     )
-    attitude_gamma: Annotated[Positive, Field(le=1000.0)] = Field(
+    attitude_gamma: _within(1.0e-3, 1000.0) = Field(
         5.0,
         description="class-K gain of the bank and pitch limit rows (1/s): the aircraft may "
         "roll or pitch towards a limit at up to this times the angle left per second (at 1, "

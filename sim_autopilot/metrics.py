@@ -134,6 +134,8 @@ def check_output_path(path: str | Path, option: str) -> None:
     if not str(path):
         raise ConfigError(f"{option}: expected a file name, found an empty one")
     target = _target(path)
+    if target.is_symlink():  # still a link once followed: a loop of links
+        raise ConfigError(f"{option} {path}: a loop of symbolic links, not a file")
     if target.is_dir():
         raise ConfigError(f"{option} {path}: is a directory, expected a file name")
     if target.exists() and not target.is_file():

@@ -227,6 +227,14 @@ def test_a_result_through_a_symbolic_link_is_written_to_the_file_it_points_to(tm
     assert json.loads(target.read_text())["duration_s"] == pytest.approx(0.2)
 
 
+def test_a_result_on_a_loop_of_symbolic_links_is_refused(tmp_path, caplog):
+    loop = tmp_path / "loop.json"
+    loop.symlink_to(loop)
+    assert rta_main(["sim", "--config", str(short_seed(tmp_path)), "--result", str(loop)]) == 2
+    assert f"--result {loop}: a loop of symbolic links" in caplog.text
+    assert loop.is_symlink()
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [

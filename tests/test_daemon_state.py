@@ -1108,24 +1108,38 @@ def test_a_setpoint_overtaken_by_a_newer_one_is_not_answered():
     answer and replace it; one stamped the same is a retransmission and is answered."""
     core = ready_core(t_ms=1000)
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1040)))
-    late = core.handle(setpoint(1020))
-    assert kinds(late) == ["STATUSTEXT"], "late: no answer, but a reason"
-    assert late[0].text == "RTA ignoring setpoint: stamp 0.02 s behind"
-    assert core.handle(setpoint(1030)) == [], "reported at most every 2 s"
-    assert core.counters["setpoint_out_of_order"] == 2
+    assert core.handle(setpoint(1020)) == [], "late: no answer, and one is no alarm"
+    assert core.counters["setpoint_out_of_order"] == 1
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1040))), "a retransmission"
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1060)))
     assert core.counters["setpoints_answered"] == 3
 
 
-def test_a_setpoint_stamped_ahead_of_the_clock_is_refused_with_a_reason():
-    """Refused for its time stamp, it went unanswered without a word (a black-box audit:
-    100 setpoints refused, no STATUSTEXT, until the autopilot's own failsafe acted)."""
+def test_setpoints_refused_for_their_stamps_are_reported_once_three_in_a_row():
+    """Refused for their time stamps, they went unanswered without a word (a black-box
+    audit: 100 setpoints refused, no STATUSTEXT, until the autopilot's failsafe acted).
+    One refusal between answered setpoints (a reordered copy) is no alarm."""
     core = ready_core(t_ms=1000)
-    replies = core.handle(setpoint(2500))
-    assert core.counters["clock_ahead"] == 1
-    assert kinds(replies) == ["STATUSTEXT"]
-    assert replies[0].text == "RTA ignoring setpoint: stamp 1.50 s ahead"
+    replies = [core.handle(setpoint(4000 + 20 * k)) for k in range(4)]  # 3 s ahead
+    assert core.counters["clock_ahead"] == 4
+    assert [kinds(r) for r in replies] == [[], [], ["STATUSTEXT"], []]
+    assert replies[2][0].text == "RTA ignoring setpoint: stamp 3.04 s ahead"
+
+
+def test_a_late_copy_now_and_then_is_counted_but_never_reported():
+    """A 50 Hz autopilot whose link delivers every 25th setpoint again, late (a black-box
+    audit: a CRITICAL "ignoring setpoint" every 2 s, while every setpoint was answered)."""
+    core = ready_core(t_ms=1000)
+    reports = []
+    for k in range(1, 301):
+        t_ms = 1000 + 20 * k
+        for msg in state(t_ms):
+            core.handle(msg)
+        assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(t_ms)))
+        if k % 25 == 0:
+            reports += core.handle(setpoint(t_ms - 20))
+    assert core.counters["setpoint_out_of_order"] == 12
+    assert reports == []
 
 
 def test_after_a_reboot_the_new_clocks_setpoints_are_answered():
@@ -1325,7 +1339,7 @@ def test_inline_setpoints_for_another_vehicle_are_dropped():
 def test_inline_late_controller_setpoints_are_refused_but_a_restarted_controller_is_served():
     core = inline_core()
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(50_000)))
-    assert kinds(core.handle_upstream(controller_setpoint(49_990))) == ["STATUSTEXT"]
+    assert core.handle_upstream(controller_setpoint(49_990)) == []
     assert core.counters["setpoint_out_of_order"] == 1
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(50_000)))
     assert "SET_ATTITUDE_TARGET" in kinds(core.handle_upstream(controller_setpoint(120))), (

@@ -89,6 +89,8 @@ _AUTOPILOT_ONLY = _OWN_STATE_TYPES | {
 _TYPE_MASK = mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 #: A setpoint stamped further behind the newest one (ms) comes from a restarted sender.
 _RESTART_BEHIND_MS = round(CLOCK_JUMP_S * 1000.0)
+#: Setpoints refused in a row for their time stamps before the RTA says so.
+_STAMP_REFUSALS_REPORTED = 3
 
 
 class Answer:
@@ -152,6 +154,7 @@ class RTACore:
         self.last_answer: Answer | None = None
         self.holding: str | None = None
         self._newest_setpoint_ms: int | None = None
+        self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
         self._last_infeasible_ms: int | None = None
         self._intervening = False
         self._reported_ms: dict[str, int] = {}
@@ -257,6 +260,7 @@ class RTACore:
             )
             return self._stamp_refused(setpoint.time_boot_ms, newest_ms)
         self._newest_setpoint_ms = setpoint.time_boot_ms
+        self._stamp_refusals = 0
         if vehicle_ms is None:
             return self.hold("no_state", "no autopilot telemetry yet")
         if vehicle_ms != setpoint.time_boot_ms:
@@ -266,12 +270,18 @@ class RTACore:
     def _stamp_refused(
         self, stamp_ms: int, newest_ms: int | None = None
     ) -> list[mavlink2.MAVLink_message]:
-        """Say (at most every 2 s) that a setpoint went unanswered for its time stamp.
+        """Say (at most every 2 s) that setpoints go unanswered for their time stamps.
 
         ``stamp_ms`` against ``newest_ms``, or the vehicle clock when not given. Without
         it, a clock that jumps, or a reboot less than 2 s back, left the autopilot with
-        no answer and the operator with no reason until its own failsafe acted.
+        no answer and the operator with no reason until its own failsafe acted. Said
+        once :data:`_STAMP_REFUSALS_REPORTED` setpoints in a row were refused: one late
+        copy of a setpoint already answered (a reordered datagram) costs nothing, and
+        a CRITICAL report for each would be an alarm that means nothing.
         """
+        self._stamp_refusals += 1
+        if self._stamp_refusals < _STAMP_REFUSALS_REPORTED:
+            return []
         latest_s = self.own.latest_vehicle_time_s
         if newest_ms is None:
             if not math.isfinite(latest_s):
