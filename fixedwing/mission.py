@@ -102,7 +102,6 @@ def _increasing(pair: tuple[float, float]) -> tuple[float, float]:
 
 
 Number = Annotated[float, BeforeValidator(_number)]
-Integer = Annotated[int, BeforeValidator(_integer)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0)]
 Vector3 = tuple[Number, Number, Number]
@@ -118,9 +117,8 @@ Position2 = tuple[Coordinate, Coordinate]
 Length = Annotated[float, BeforeValidator(_number), Field(gt=0, le=MAX_LENGTH_M)]
 #: A size that may be 0 (an own radius, a margin; m), at most 100 km.
 Clearance = Annotated[NonNegative, Field(le=MAX_LENGTH_M)]
-#: A time constant of the filter (look-ahead, horizon; s): positive, at most an hour.
+#: A look-ahead time of a barrier (s): positive, at most an hour.
 Lookahead = Annotated[float, BeforeValidator(_number), Field(gt=0, le=3600.0)]
-Interval = Annotated[tuple[Number, Number], AfterValidator(_increasing)]
 
 
 def _within(low: float, high: float) -> Any:
