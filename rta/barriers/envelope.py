@@ -77,8 +77,7 @@ class FlightEnvelope:
 
     def kinematic_row_gammas(self, gamma: float) -> np.ndarray:
         """Class-K gain of each row of :func:`kinematic_envelope_rows` (1/s), shape (6,)."""
-        a = self.attitude_gamma
-        return np.array([gamma, gamma, a, a, gamma, gamma])
+        return self.row_gammas(gamma)[_KINEMATIC_SUBSET]
 
 
 ENVELOPE_ROW_NAMES = (

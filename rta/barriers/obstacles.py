@@ -21,6 +21,7 @@ one (0.01 was tried) lets a binding row give way by more than the infeasibility
 threshold, and ``molnar`` then reported many more infeasible steps.
 """
 
+import functools
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -43,10 +44,16 @@ BarrierValue = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 LATER_OBJECT_PRIORITY = 0.1
 
 
+@functools.cache
 def imminence_priority(count: int) -> np.ndarray:
-    """Row priorities of ``count`` objects ordered soonest in reach first, shape (count,)."""
+    """Row priorities of ``count`` objects ordered soonest in reach first, shape (count,).
+
+    Read-only and made once per count (at most ``rta.max_barriers`` of them): both row
+    blocks of every step take one.
+    """
     priority = np.full(count, LATER_OBJECT_PRIORITY)
     priority[:1] = 1.0
+    priority.setflags(write=False)
     return priority
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from rta.barriers.base import AircraftKinematics, RowBlock
 from rta.barriers.envelope import FlightEnvelope, kinematic_envelope_rows
 from rta.filter.piqp_backend import PiqpDense
-from rta.filter.solve import StepSolution, solve_cbf_qp
+from rta.filter.solve import StackedGains, StepSolution, solve_cbf_qp
 
 __all__ = ["SafeYawRate"]
 
@@ -36,6 +36,8 @@ class SafeYawRate:
         Weights on ``(A_T, Q, R)``.
     slack_weight, gamma : float
         As in the main filter.
+    max_obstacle_rows : int
+        Most obstacle rows in one QP (``rta.max_barriers``).
     """
 
     def __init__(
@@ -46,14 +48,14 @@ class SafeYawRate:
         weights: np.ndarray,
         slack_weight: float,
         gamma: float,
+        max_obstacle_rows: int,
     ) -> None:
         self.accel_mps2 = accel_mps2
         self.pitch_rate_radps = pitch_rate_radps
         self.envelope = envelope
         self.weights = weights
         self.slack_weight = slack_weight
-        self.gamma = gamma
-        self._envelope_gammas = envelope.kinematic_row_gammas(gamma)
+        self._gammas = StackedGains(gamma, max_obstacle_rows, envelope.kinematic_row_gammas(gamma))
         self._solver = PiqpDense()
 
     def solve(
@@ -67,7 +69,6 @@ class SafeYawRate:
         r_max = aircraft.max_yaw_rate_radps(self.envelope.bank_rad)
         w_min = np.array([self.accel_mps2[0], self.pitch_rate_radps[0], -r_max])
         w_max = np.array([self.accel_mps2[1], self.pitch_rate_radps[1], r_max])
-        gammas = np.concatenate([np.full(len(kinematic_rows), self.gamma), self._envelope_gammas])
         return solve_cbf_qp(
             self._solver,
             RowBlock.concat([kinematic_rows, kinematic_envelope_rows(aircraft, self.envelope)]),
@@ -76,5 +77,5 @@ class SafeYawRate:
             w_max,
             self.weights,
             self.slack_weight,
-            gammas,
+            self._gammas.of(len(kinematic_rows)),
         )

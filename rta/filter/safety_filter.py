@@ -32,7 +32,7 @@ from rta.filter.nearby import TrafficSnapshot, select_nearby
 from rta.filter.piqp_backend import PiqpDense
 from rta.filter.policy import FilterPolicy, policy_for
 from rta.filter.qp import clip_to_box
-from rta.filter.solve import solve_cbf_qp
+from rta.filter.solve import StackedGains, solve_cbf_qp
 
 __all__ = ["FilterSettings", "FilterResult", "SafetyFilter"]
 
@@ -205,15 +205,11 @@ class SafetyFilter:
             weights=s.weights[[0, 2, 1]],
             slack_weight=s.slack_weight,
             gamma=s.gamma,
+            max_obstacle_rows=s.max_barriers,
         )
         self._last_reference: tuple[float, float] | None = None
         self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
-        # gamma for as many obstacle rows as a QP can have, then the envelope's own gains:
-        # a step's gains are the tail of it (a view, nothing allocated per step)
-        self._gammas = np.concatenate(
-            [np.full(s.max_barriers, s.gamma), s.envelope.row_gammas(s.gamma)]
-        )
-        self._gammas.setflags(write=False)
+        self._gammas = StackedGains(s.gamma, s.max_barriers, s.envelope.row_gammas(s.gamma))
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "SafetyFilter":
@@ -323,7 +319,7 @@ class SafetyFilter:
         (:meth:`FlightEnvelope.row_gammas`), as :meth:`step` stacks them. A read-only
         view; ``obstacle_rows`` is at most ``rta.max_barriers``.
         """
-        return self._gammas[self.settings.max_barriers - obstacle_rows :]
+        return self._gammas.of(obstacle_rows)
 
     def _reachable_yaw_rate(self, value: float, aircraft: AircraftKinematics) -> float:
         """``R_d`` (rad/s) within the coordinated yaw rate at the bank limit.

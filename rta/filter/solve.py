@@ -27,10 +27,37 @@ from rta.filter.piqp_backend import PiqpDense
 from rta.filter.qp import QPProblem, clip_to_box, fill_qp
 from rta.filter.solution import check_solution
 
-__all__ = ["StepSolution", "solve_cbf_qp"]
+__all__ = ["StackedGains", "StepSolution", "solve_cbf_qp"]
 
 _FALLBACK_SWEEPS = 50
 _BINDING_TOL = 1e-6
+
+
+class StackedGains:
+    """Class-K gain (1/s) of each row of a QP that stacks obstacle rows on fixed rows.
+
+    Made once: ``gamma`` for as many obstacle rows as a QP can have, then one gain per
+    fixed row (``tail``, e.g. the envelope's). :meth:`of` is a read-only view of its
+    end, so a step allocates nothing for its gains.
+
+    Parameters
+    ----------
+    gamma : float
+        The obstacle rows' gain.
+    max_obstacle_rows : int
+        Most obstacle rows in one QP (``rta.max_barriers``).
+    tail : numpy.ndarray, shape (k,)
+        Gains of the fixed rows that follow the obstacle rows.
+    """
+
+    def __init__(self, gamma: float, max_obstacle_rows: int, tail: np.ndarray) -> None:
+        self._max = max_obstacle_rows
+        self._gains = np.concatenate([np.full(max_obstacle_rows, gamma), tail])
+        self._gains.setflags(write=False)
+
+    def of(self, obstacle_rows: int) -> np.ndarray:
+        """Gains of a QP with ``obstacle_rows`` (at most ``max_obstacle_rows``) obstacle rows."""
+        return self._gains[self._max - obstacle_rows :]
 
 
 class StepSolution(NamedTuple):
