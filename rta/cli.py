@@ -97,13 +97,11 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     check_url(autopilot_url, "--autopilot" if given else f"{args.config}: mavlink.rta_url")
     if args.upstream is not None:
         check_url(args.upstream, "--upstream")
-    if not args.log_dir:  # an empty name (an unset variable) is not "no logs"
-        raise ConfigError("--log-dir: expected a folder, found an empty name")
     daemon = RTADaemon(
         mission,
         DaemonOptions(
             autopilot_url=autopilot_url,
-            log_dir=Path(args.log_dir),
+            log_dir=_log_dir(args.log_dir),
             signing_key=signing_key_for(mission),
             upstream_url=args.upstream,
             busy_poll_s=busy_poll_s,
@@ -152,11 +150,16 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     return _print_result(result)
 
 
-def _check_log_dir(name: str) -> None:
-    """Make ``rta loopback --log-dir``, or refuse it (exit 2) if no logs could go there."""
+def _log_dir(name: str) -> Path:
+    """``--log-dir``'s folder; an empty name (an unset shell variable) is not "no logs"."""
     if not name:
         raise ConfigError("--log-dir: expected a folder, found an empty name")
-    log_dir = Path(name)
+    return Path(name)
+
+
+def _check_log_dir(name: str) -> None:
+    """Make ``rta loopback --log-dir``, or refuse it (exit 2) if no logs could go there."""
+    log_dir = _log_dir(name)
     try:
         log_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

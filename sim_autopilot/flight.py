@@ -50,7 +50,7 @@ class Flight:
             self.plant.u_max - self.plant.u_min,
         )
         start = self.plant.x[0:3]
-        self.recorder.start(self.world.clearances_m(0.0, start), self.path.distance_m(start))
+        self.recorder.distances(self.world.clearances_m(0.0, start), self.path.distance_m(start))
         self.step_index = 0
         #: Where the boot clock stood at t = 0 (ms): the mock autopilot's clock runs while
         #: it waits for the RTA before take-off, as a real autopilot's does.

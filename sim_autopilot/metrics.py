@@ -53,8 +53,12 @@ class FlightRecorder:
         self.failsafe_events = 0
         self.setpoints = 0
 
-    def start(self, clearances_m: np.ndarray, deviation_m: float) -> None:
-        """Record the state at t = 0: the smallest distances may be the first ones."""
+    def distances(self, clearances_m: np.ndarray, deviation_m: float) -> None:
+        """Keep the smallest clearances and the largest path deviation (m) of one state.
+
+        Called for the state at t = 0 (the smallest distance may be the first one) and,
+        through :meth:`physics_step`, after every step.
+        """
         if len(clearances_m):
             np.minimum(self.min_clearance_m, clearances_m, out=self.min_clearance_m)
         self.max_deviation_m = max(self.max_deviation_m, deviation_m)
@@ -63,9 +67,7 @@ class FlightRecorder:
         self, t_s: float, dt_s: float, clearances_m: np.ndarray, deviation_m: float
     ) -> None:
         """Record the state after one physics step ending at ``t_s``."""
-        if len(clearances_m):
-            np.minimum(self.min_clearance_m, clearances_m, out=self.min_clearance_m)
-        self.max_deviation_m = max(self.max_deviation_m, deviation_m)
+        self.distances(clearances_m, deviation_m)
         self.deviation_sq_integral += deviation_m * deviation_m * dt_s
         self.time_s = t_s
 
