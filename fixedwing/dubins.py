@@ -30,6 +30,7 @@ __all__ = [
     "coordinated_yaw_rate",
     "drift",
     "input_matrix",
+    "attitude_rate_rows",
     "state_derivative",
     "rk4_step",
     "velocity_ned",
@@ -120,6 +121,22 @@ def input_matrix(x: StateLike) -> np.ndarray:
     g[5, 2] = sf / ct
     g[6, 0] = 1.0
     return g
+
+
+def attitude_rate_rows(
+    x: StateLike,
+) -> tuple[tuple[float, float], tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """Entries 3 and 4 of :func:`drift` and rows 3 and 4 of :func:`input_matrix`, as floats.
+
+    ``phi' = f[3] + g[3] . u`` and ``theta' = f[4] + g[4] . u``: what the flight
+    envelope's bank and pitch rows need, without building the whole model.
+    """
+    phi, theta = x[3], x[4]
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    k = GRAVITY_MPS2 / _speed_for_division(x[6])
+    ct_div = ct if abs(ct) >= MIN_COS_PITCH else math.copysign(MIN_COS_PITCH, ct)
+    return (k * sf * cf * st, -k * sf * sf * ct), ((0.0, 1.0, sf * st / ct_div), (0.0, 0.0, cf))
 
 
 def state_derivative(x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -49,6 +49,12 @@ def test_the_window_keeps_the_latest_answers_and_the_max_covers_the_run():
     assert len(answers) == 21
 
 
+def test_the_filter_gauges_carry_their_own_name():
+    steps = AnswerTimes(window=4, name="filter")
+    steps.add(2e-4)
+    assert steps.gauges() == {"filter_us_median": 200, "filter_us_p99": 200, "filter_us_max": 200}
+
+
 def test_a_window_needs_room():
     with pytest.raises(ValueError, match="at least 1"):
         AnswerTimes(window=0)
@@ -81,3 +87,10 @@ def test_a_flight_reports_answer_times_that_contain_the_solves(tmp_path):
         assert matching >= 0, "too few interventions to compare this rank"
         assert answer_us + 1 >= solves[matching]
     assert largest + 1 >= solves[-1]
+
+    # the filter step is part of every answer and contains the solve: so its ranks lie
+    # between theirs (one filter step per answered setpoint)
+    step_median, step_p99, step_max = (core[f"filter_us_{k}"] for k in ("median", "p99", "max"))
+    assert 0 < step_median <= step_p99 <= step_max
+    assert step_median <= median + 1 and step_p99 <= p99 + 1 and step_max <= largest + 1
+    assert step_max + 1 >= solves[-1]

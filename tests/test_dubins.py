@@ -142,3 +142,13 @@ def test_the_integrator_flies_the_model_the_barriers_use():
             rtol=1e-12,
             atol=1e-12,
         )
+
+
+def test_attitude_rate_rows_are_those_of_the_model():
+    """The envelope's scalar rows of f and g (bank and pitch rates) are the model's own."""
+    for x in np.vstack([STATES, random_states(50, seed=11) * [1, 1, 1, 1, 1.3, 1, 0.01]]):
+        (f_phi, f_theta), (g_phi, g_theta) = dubins.attitude_rate_rows(x.tolist())
+        np.testing.assert_allclose([f_phi, f_theta], dubins.drift(x)[3:5], rtol=1e-15, atol=0)
+        np.testing.assert_allclose(
+            [g_phi, g_theta], dubins.input_matrix(x)[3:5], rtol=1e-15, atol=0
+        )

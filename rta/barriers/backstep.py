@@ -15,15 +15,14 @@ desired yaw rate, this is the seed paper's variant. The reference's own rate
 difference, clipped to the yaw accelerations the aircraft can produce).
 """
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from rta.barriers.base import AircraftKinematics, RowBlock
 
 __all__ = ["YawRateReference", "backstep"]
 
 
-@dataclass(frozen=True, slots=True)
-class YawRateReference:
+class YawRateReference(NamedTuple):
     """The reference ``R*`` (rad/s) and its time derivative (rad/s^2) at one instant."""
 
     value_radps: float

@@ -156,9 +156,10 @@ class RowBlock:
         )
 
 
-@dataclass(frozen=True, slots=True)
-class AircraftKinematics:
+class AircraftKinematics(NamedTuple):
     """Quantities of the Dubins model at one state, computed once per filter step.
+
+    A named tuple: one is built per setpoint, at a third of a frozen dataclass's cost.
 
     Attributes
     ----------
@@ -166,8 +167,6 @@ class AircraftKinematics:
         The state ``[n, e, d, phi, theta, psi, V]`` (m, rad, m/s).
     position_ned_m, velocity_ned_mps : numpy.ndarray, shape (3,)
         Position and inertial velocity in NED.
-    axes_ned : numpy.ndarray, shape (3, 3)
-        Body axes in NED as columns (``R_nb``).
     yaw_rate_radps : float
         Coordinated-turn body yaw rate ``R``.
     accel_drift_mps2 : numpy.ndarray, shape (3,)
@@ -180,24 +179,27 @@ class AircraftKinematics:
         ``f_R`` of ``R' = f_R + dR_du . u`` (rad/s^2).
     yaw_rate_input : numpy.ndarray, shape (3,)
         ``dR_du`` of the same.
-    drift : numpy.ndarray, shape (7,)
-        ``f(x)`` of the model.
-    input_matrix : numpy.ndarray, shape (7, 3)
-        ``g(x)`` of the model.
+    roll_rate_drift, pitch_rate_drift : float
+        Entries 3 and 4 of the model's ``f(x)``: the Euler-angle rates ``phi'`` and
+        ``theta'`` with zero input (rad/s).
+    roll_rate_input, pitch_rate_input : tuple of 3 floats
+        Rows 3 and 4 of the model's ``g(x)``: ``phi' = f[3] + g[3] . u`` with
+        ``u = [A_T, P, Q]``.
     """
 
     x: np.ndarray
     position_ned_m: np.ndarray
     velocity_ned_mps: np.ndarray
-    axes_ned: np.ndarray
     yaw_rate_radps: float
     accel_drift_mps2: np.ndarray
     accel_input: np.ndarray
     accel_map: np.ndarray
     yaw_rate_drift: float
     yaw_rate_input: np.ndarray
-    drift: np.ndarray
-    input_matrix: np.ndarray
+    roll_rate_drift: float
+    roll_rate_input: tuple[float, float, float]
+    pitch_rate_drift: float
+    pitch_rate_input: tuple[float, float, float]
 
     @classmethod
     def from_state(cls, x: np.ndarray) -> "AircraftKinematics":
@@ -208,25 +210,25 @@ class AircraftKinematics:
         (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = dubins.body_axes_rows(phi, theta, psi)
         R = dubins.coordinated_yaw_rate(state)
         f_R, dR_du = dubins.yaw_rate_dynamics(state)
+        (roll_drift, pitch_drift), (roll_input, pitch_input) = dubins.attitude_rate_rows(state)
         VR = V * R
         return cls(
-            x=x,
-            position_ned_m=x[0:3],
-            velocity_ned_mps=np.array([V * a11, V * a21, V * a31]),
-            axes_ned=np.array([[a11, a12, a13], [a21, a22, a23], [a31, a32, a33]]),
-            yaw_rate_radps=R,
-            accel_drift_mps2=np.array([VR * a12, VR * a22, VR * a32]),
+            x,
+            x[0:3],
+            np.array([V * a11, V * a21, V * a31]),
+            R,
+            np.array([VR * a12, VR * a22, VR * a32]),
             # columns b1, 0, -V b3 and b1, -V b3, V b2 (body axes b1, b2, b3 in NED)
-            accel_input=np.array(
-                [[a11, 0.0, -V * a13], [a21, 0.0, -V * a23], [a31, 0.0, -V * a33]]
-            ),
-            accel_map=np.array(
+            np.array([[a11, 0.0, -V * a13], [a21, 0.0, -V * a23], [a31, 0.0, -V * a33]]),
+            np.array(
                 [[a11, -V * a13, V * a12], [a21, -V * a23, V * a22], [a31, -V * a33, V * a32]]
             ),
-            yaw_rate_drift=f_R,
-            yaw_rate_input=dR_du,
-            drift=dubins.drift(state),
-            input_matrix=dubins.input_matrix(state),
+            f_R,
+            dR_du,
+            roll_drift,
+            roll_input,
+            pitch_drift,
+            pitch_input,
         )
 
     @property

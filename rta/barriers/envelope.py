@@ -123,15 +123,14 @@ def envelope_rows(aircraft: AircraftKinematics, envelope: FlightEnvelope) -> Row
     """The eight envelope rows, in the order of :data:`ENVELOPE_ROW_NAMES`.
 
     With ``f`` and ``g`` the model's drift and input matrix, the Euler-angle rates
-    are ``phi' = f_3 + g_3 . u`` and ``theta' = f_4 + g_4 . u``; the climb rate is
+    are ``phi' = f[3] + g[3] . u`` and ``theta' = f[4] + g[4] . u``; the climb rate is
     ``a' = V sin(theta)`` and ``(V sin(theta))' = A_T sin(theta) + V cos(theta) theta'``.
     All eight are computed in one pass: this runs at every setpoint.
     """
     x = aircraft.x
     V, theta = float(x[6]), float(x[4])
-    f_phi, f_theta = float(aircraft.drift[3]), float(aircraft.drift[4])
-    g_phi = aircraft.input_matrix[3].tolist()
-    g_theta = aircraft.input_matrix[4].tolist()
+    f_phi, f_theta = aircraft.roll_rate_drift, aircraft.pitch_rate_drift
+    g_phi, g_theta = aircraft.roll_rate_input, aircraft.pitch_rate_input
     T = envelope.altitude_lookahead_s
     st, ct = math.sin(theta), math.cos(theta)
     values, climb = _values(aircraft, envelope)

@@ -23,7 +23,7 @@ threshold, and ``molnar`` then reported many more infeasible steps.
 
 import functools
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -57,8 +57,7 @@ def imminence_priority(count: int) -> np.ndarray:
     return priority
 
 
-@dataclass(frozen=True)
-class ObstacleEvaluation:
+class ObstacleEvaluation(NamedTuple):
     """One family's barrier on each object of a set, at one aircraft state.
 
     Attributes

@@ -21,7 +21,7 @@ not move vertically: only the horizontal part of its velocity counts.
 """
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -147,8 +147,7 @@ class ObjectSet:
         )
 
 
-@dataclass(frozen=True, slots=True)
-class RelativeMotion:
+class RelativeMotion(NamedTuple):
     """``p``, ``v`` per object and the input maps of ``v'`` shared by all of them.
 
     Attributes

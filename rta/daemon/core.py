@@ -60,6 +60,7 @@ from rta.daemon.setpoints import (
     DesiredSetpoint,
     SetpointSource,
 )
+from rta.daemon.timing import AnswerTimes
 from rta.daemon.traffic import TrafficTable
 from rta.filter.safety_filter import FilterResult, SafetyFilter
 
@@ -150,6 +151,8 @@ class RTACore:
         self.origin: GeodeticOrigin | None = None
         self.filter: SafetyFilter | None = None
         self.counters: Counter[str] = Counter()
+        #: Wall time of each filter step (``filter_us_*`` gauges of the daemon's last line).
+        self.filter_times = AnswerTimes(name="filter")
         self.infeasible_steps = 0
         self.last_answer: Answer | None = None
         self.holding: str | None = None
@@ -393,9 +396,10 @@ class RTACore:
         if self.holding is not None:
             log.info("filtering again (was holding: %s)", self.holding)
             self.holding = None
-        result = self.filter.step(
-            t_s, sample.x, setpoint.u_des, setpoint.yaw_rate_radps, self.traffic.snapshot(t_s)
-        )
+        snapshot = self.traffic.snapshot(t_s)
+        started = time.perf_counter()
+        result = self.filter.step(t_s, sample.x, setpoint.u_des, setpoint.yaw_rate_radps, snapshot)
+        self.filter_times.add(time.perf_counter() - started)
         self.counters["setpoints_answered"] += 1
         self.last_answer = Answer(setpoint, result)
         return [self._command(setpoint, sample.x, result), *self._reports(setpoint, result)]

@@ -30,7 +30,8 @@ companion computer with a CPU to spare; ``rta loopback`` turns it on in lockstep
 
 On stopping, the daemon logs its counters, with its answer time as gauges
 (``answer_us_median``, ``answer_us_p99``, ``answer_us_max``: from its poll seeing
-input to the command written, :mod:`rta.daemon.timing`).
+input to the command written, :mod:`rta.daemon.timing`) and the filter step's share
+of it (``filter_us_median``, ``filter_us_p99``, ``filter_us_max``).
 
 Inline mode (``upstream_url``): the daemon sits between an offboard controller and
 the autopilot, as a router that filters. Everything from the autopilot's link is
@@ -268,6 +269,7 @@ class RTADaemon:
             self._interventions.close()
         counters = self.core.summary()
         counters.update(self._answer_times.gauges())
+        counters.update(self.core.filter_times.gauges())
         log.info("RTA daemon stopped: %s; link %s", counters, dict(self.link.counters))
         if self.upstream is not None:
             log.info("upstream link %s", dict(self.upstream.counters))

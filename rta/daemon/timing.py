@@ -8,6 +8,10 @@ included: the time a datagram waited in the socket while the daemon was busy, an
 wire and the wake-ups at both ends, which only a peer can see (``scripts/bench.py
 latency`` measures the round trip from a separate probe and puts both side by side).
 
+The same kind of gauge times the filter step alone (``filter_us_*``: the C3BF rows,
+the QP and its checks, :meth:`rta.filter.safety_filter.SafetyFilter.step`), so the
+final log line says how much of the answer the filter was, on the machine it ran on.
+
 The last :data:`WINDOW` answers are kept in a fixed ring, so the memory is bounded on
 a daemon that runs for days and the median and p99 describe the recent past; the
 maximum covers the whole run. They are reported as gauges in the daemon's final log
@@ -29,11 +33,15 @@ class AnswerTimes:
     ----------
     window : int
         Ring size, at least 1.
+    name : str
+        Prefix of the gauges' names: ``answer`` (``answer_us_median``, ...) or
+        ``filter`` for the filter step's own time.
     """
 
-    def __init__(self, window: int = WINDOW) -> None:
+    def __init__(self, window: int = WINDOW, name: str = "answer") -> None:
         if window < 1:
             raise ValueError(f"window must be at least 1, got {window}")
+        self.name = name
         self._ring = [0.0] * window
         self._count = 0
         self._max_s = 0.0
@@ -50,7 +58,7 @@ class AnswerTimes:
             self._max_s = seconds
 
     def gauges(self) -> dict[str, int]:
-        """``answer_us_median`` and ``answer_us_p99`` of the window, ``answer_us_max``.
+        """``<name>_us_median`` and ``<name>_us_p99`` of the window, ``<name>_us_max``.
 
         Whole microseconds. Percentiles are nearest-rank (each is a recorded time).
         Empty before the first answer, so a daemon that never answered reports no
@@ -60,9 +68,9 @@ class AnswerTimes:
             return {}
         recent = sorted(self._ring[: min(self._count, len(self._ring))])
         return {
-            "answer_us_median": _microseconds(_nearest_rank(recent, 0.50)),
-            "answer_us_p99": _microseconds(_nearest_rank(recent, 0.99)),
-            "answer_us_max": _microseconds(self._max_s),
+            f"{self.name}_us_median": _microseconds(_nearest_rank(recent, 0.50)),
+            f"{self.name}_us_p99": _microseconds(_nearest_rank(recent, 0.99)),
+            f"{self.name}_us_max": _microseconds(self._max_s),
         }
 
 

@@ -19,6 +19,7 @@ fallback (``"fallback"``, reported infeasible), and the ``none`` filter says
 import math
 from dataclasses import dataclass, field
 from itertools import compress
+from typing import NamedTuple
 
 import numpy as np
 
@@ -129,8 +130,7 @@ class FilterSettings:
         )
 
 
-@dataclass(frozen=True)
-class FilterResult:
+class FilterResult(NamedTuple):
     """The outcome of one filter step.
 
     Attributes

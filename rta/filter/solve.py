@@ -149,8 +149,8 @@ def _solve_finite(
         return StepSolution(
             u_clipped, np.zeros(m), False, "pass", 0.0, np.zeros(m, dtype=bool), False
         )
-    # the smallest L_g h u over the box: at its centre, minus |L_g h| times its half-widths
-    worst = margin + Lg @ (0.5 * (u_min + u_max)) - np.abs(Lg) @ (0.5 * (u_max - u_min))
+    # the smallest L_g h u over the box: each input at the bound that lowers the row
+    worst = margin + np.minimum(Lg * u_min, Lg * u_max).sum(axis=1)
     can_bind = worst < 0.0
     binds = np.flatnonzero(can_bind)
     problem = solver.workspace(len(binds))

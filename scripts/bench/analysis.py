@@ -339,18 +339,17 @@ def _filter_findings(doc: dict) -> list[dict]:
             "AircraftKinematics.from_state",
             kin - 8.0,
             "filter step",
-            f"{kin:.0f} µs per step: the model is evaluated on floats, then seven arrays are "
-            "built (the velocity, the body axes, the two acceleration maps, the model's "
-            "`drift` (7) and `input_matrix` (7x3), of which the envelope needs two rows). "
-            "Estimate: ~8 µs with only the arrays a filter uses.",
-            "Build only what the policy needs (the yaw-rate dynamics and `M` only for "
-            "backstepping filters, the envelope's two rows of `f` and `g` as floats).",
+            f"{kin:.0f} µs per step: the model is evaluated on floats, then four arrays are "
+            "built (the velocity, the drift acceleration and the two acceleration maps) and "
+            "the envelope's rows of `f` and `g` kept as floats. Estimate: ~8 µs with only "
+            "the arrays the policy uses.",
+            "Build the yaw-rate dynamics and `M` only for backstepping filters.",
         )
     env = part(parts, "envelope rows")
     frozen = part(parts, "idiom: frozen dataclass")
     tup = part(parts, "idiom: a plain tuple of 6")
     if frozen is not None and tup is not None:
-        objects = 9  # per step, whatever the number of objects (listed below)
+        objects = 4  # per step, whatever the number of objects (listed below)
         _fix(
             items,
             "Frozen dataclasses on the hot path",
@@ -358,10 +357,11 @@ def _filter_findings(doc: dict) -> list[dict]:
             "filter step",
             f"A small frozen dataclass costs about {frozen:.1f} µs to build (one "
             f"`object.__setattr__` per field) against {tup:.2f} µs for a tuple; a step still "
-            f"builds ~{objects} (`AircraftKinematics`, `ObjectSet`, `RelativeMotion`, "
-            "`ObstacleEvaluation`, three or four `RowBlock`s, `FilterResult`); the QP's "
-            "problem, solution and step results are named tuples already.",
-            "Named tuples or plain slotted classes for the internal ones.",
+            f"builds ~{objects} (`ObjectSet` and two or three `RowBlock`s, which have a "
+            "length and items of their own); the kinematics, relative motion, barrier "
+            "evaluation, filter result and the QP's problem, solution and step results are "
+            "named tuples.",
+            "Plain slotted classes for `RowBlock` and `ObjectSet`.",
         )
     whole = part(parts, "whole step (K1)")
     if whole is not None:

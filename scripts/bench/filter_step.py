@@ -10,6 +10,7 @@ each suggestion.
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -37,6 +38,14 @@ __all__ = [
 ]
 
 _DT_S = 0.02
+
+
+@dataclass(frozen=True)
+class _FrozenPair:
+    """The idiom row's frozen dataclass: what the hot path's named tuples replaced."""
+
+    a: float
+    b: float
 
 
 class StepCase:
@@ -284,7 +293,7 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
         "idiom: np.array([a, b, c])": lambda: np.array([vx, vy, vz]),
         "idiom: 3-vector a + b": lambda: v + v,
         "idiom: np.clip(3-vector, lo, hi)": lambda: np.clip(v, -v, v),
-        "idiom: frozen dataclass, 2 fields": lambda: YawRateReference(0.01, 0.0),
+        "idiom: frozen dataclass, 2 fields": lambda: _FrozenPair(0.01, 0.0),
         "idiom: BarrierRow(...) (named tuple, 6 fields)": lambda: BarrierRow("x", 1.0, 2.0, v),
         "idiom: a plain tuple of 6": lambda: ("x", 1.0, 2.0, v, False, 1.0),
     }
