@@ -177,6 +177,8 @@ def test_probe_measures_the_daemon_over_loopback(bench, busy_poll_s):
     assert "rx_datagrams" in result["daemon"]["link"]
     own = result["daemon"]["core"]
     assert 0 < own["answer_us_median"] <= own["answer_us_p99"] <= own["answer_us_max"]
+    assert 0 < own["filter_us_median"] <= own["filter_us_p99"] <= own["filter_us_max"]
+    assert own["filter_us_median"] <= own["answer_us_median"]
     assert result["datagrams_lost"] is not None
     assert result["latency_us"]["n"] == result["answered"]
 

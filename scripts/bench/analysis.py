@@ -500,8 +500,15 @@ def _daemon_findings(doc: dict) -> list[dict]:
             )
     own = _own_answer(lat)
     if answer is not None and decode is not None and own is not None:
-        name, own_median, probe_median = own
+        name, own_median, probe_median, filter_median = own
         hot = answer + 5 * decode
+        filter_text = (
+            ""
+            if filter_median is None
+            else f" Of the daemon's median, {filter_median:.0f} µs are the filter step "
+            "(`filter_us_median`), the rest the decoding, the own-state messages, the "
+            "snapshot and the encode."
+        )
         _fix(
             items,
             "The answer's work runs cold in the daemon",
@@ -513,8 +520,9 @@ def _daemon_findings(doc: dict) -> list[dict]:
             f"`RTACore.handle(ATTITUDE_TARGET)` {answer:.0f} µs with 3 nearby, 203 tracks): "
             f"{own_median / hot:.1f} times as long. Between setpoints the daemon sleeps and "
             "the probe and the machine run, so each answer starts with cold caches and every "
-            f"one of its numpy calls pays for that. The other {probe_median - own_median:.0f} "
-            "µs of the probe's median are outside the daemon: the wire and the wake-ups.",
+            f"one of its numpy calls pays for that.{filter_text} The other "
+            f"{probe_median - own_median:.0f} µs of the probe's median are outside the daemon: "
+            "the wire and the wake-ups.",
             "The filter fixes above, which save more here than in the hot loop where they "
             "were measured; fewer, larger array operations per step.",
             lead=True,
@@ -533,11 +541,13 @@ def _daemon_findings(doc: dict) -> list[dict]:
     return items
 
 
-def _own_answer(lat: dict | None) -> tuple[str, float, float] | None:
-    """The 200-track daemon condition with the slowest own median: name, own and probe median.
+def _own_answer(lat: dict | None) -> tuple[str, float, float, float | None] | None:
+    """The 200-track daemon condition with the slowest own median.
 
-    The own median is the daemon's ``answer_us_median`` gauge from its final log line;
-    None for a report measured before the daemon had it.
+    Its name, the own and the probe's median and the daemon's filter-step median. The
+    own median is the daemon's ``answer_us_median`` gauge from its final log line, the
+    filter's its ``filter_us_median`` (None for a run before the daemon had it); None
+    for a report measured before the daemon had the answer gauge.
     """
     if lat is None:
         return None
@@ -545,11 +555,23 @@ def _own_answer(lat: dict | None) -> tuple[str, float, float] | None:
     for name, c in lat["conditions"].items():
         core = (c.get("daemon") or {}).get("core") or {}
         if _as_started(c) and c["tracks"] and core.get("answer_us_median") is not None:
-            found.append((core["answer_us_median"], c["latency_us"].get("median_us"), name))
+            found.append(
+                (
+                    core["answer_us_median"],
+                    c["latency_us"].get("median_us"),
+                    name,
+                    core.get("filter_us_median"),
+                )
+            )
     if not found:
         return None
-    own_median, probe_median, name = max(found)
-    return name, float(own_median), float(probe_median)
+    own_median, probe_median, name, filter_median = max(found)
+    return (
+        name,
+        float(own_median),
+        float(probe_median),
+        None if filter_median is None else float(filter_median),
+    )
 
 
 def _ingest_findings(doc: dict) -> list[dict]:

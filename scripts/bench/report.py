@@ -362,6 +362,8 @@ def _latency(d: dict) -> str:
                 _n(lat.get("over_2ms")),
                 _n(own.get("answer_us_median")),
                 _n(own.get("answer_us_p99")),
+                _n(own.get("filter_us_median")),
+                _n(own.get("filter_us_p99")),
                 _n(None if c["peer_cpu_fraction"] is None else 100 * c["peer_cpu_fraction"], 1),
                 statuses if c["peer"] == "daemon" else "—",
                 "met" if c["meets_target"] else ("**missed**" if c["peer"] == "daemon" else "—"),
@@ -386,7 +388,9 @@ def _latency(d: dict) -> str:
             "(`answer_us_median`, `answer_us_p99`): its clock, from its poll seeing input to "
             "the command written, so decoding the setpoint's batch, the messages ahead of it, "
             "the snapshot, the filter and the encode; the rest of the probe's figure is the "
-            "wire, the wake-ups and any wait for a CPU. The `--busy-poll 0.025` rows run "
+            "wire, the wake-ups and any wait for a CPU. *Filter*: the filter step's part of "
+            "it, on the same clock (`filter_us_median`, `filter_us_p99`); section 1 has the "
+            "same step in a hot loop. The `--busy-poll 0.025` rows run "
             "the daemon with that option (`mavio.busypoll`): it never waits in the kernel, so "
             "it keeps a CPU busy (*peer CPU %*), as a companion computer with a core to spare "
             "could; they are shown beside the target, which is judged on the daemon as a user "
@@ -405,6 +409,8 @@ def _latency(d: dict) -> str:
                     "> 2 ms",
                     "own median µs",
                     "own p99 µs",
+                    "filter median µs",
+                    "filter p99 µs",
                     "peer CPU %",
                     "daemon's interventions",
                     "p99 <= 2 ms, 0 dropped",
