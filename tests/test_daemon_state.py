@@ -909,6 +909,135 @@ def test_home_position_gives_the_local_frame_origin_not_home():
     assert core.origin is first
 
 
+def ardupilot_home(home_ned_m, origin=ORIGIN):
+    """HOME_POSITION as ArduPilot sends it: home geodetic, x = y = z = 0 wherever it is."""
+    lat, lon, alt = origin.to_geodetic(np.array(home_ned_m, dtype=float))
+    msg = ENCODER.home_position_encode(
+        round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
+    )
+    return over_the_wire(msg)
+
+
+def state_placed_by(t_ms, origin, x=None):
+    """The state telemetry with GLOBAL_POSITION_INT placed by ``origin`` (not ORIGIN)."""
+    x = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0]) if x is None else x
+    return [
+        over_the_wire(m)
+        for m in telemetry.state_messages(ENCODER, t_ms, x, np.zeros(3), 0.45, origin)
+    ]
+
+
+def origin_error_m(core):
+    """How far the core's origin puts the true origin from (0, 0, 0) (m)."""
+    return float(np.linalg.norm(core.origin.to_ned(ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)))
+
+
+def statustexts(messages):
+    return [m.text for m in messages if m.get_type() == "STATUSTEXT"]
+
+
+def test_an_ardupilot_home_away_from_its_ekf_origin_is_replaced_by_the_position_pair():
+    core = RTACore(load_mission(MISSION_PATH))
+    core.handle(ardupilot_home([60.0, 0.0, 0.0]))
+    assert core.origin_source == "HOME_POSITION"
+    assert 59.9 < origin_error_m(core) < 60.1, "home taken for the origin: the frame is shifted"
+    requests = core.origin_requests()
+    assert [round(r.param1) for r in requests] == [mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN]
+    replies = []
+    for t_ms in (1000, 1020, 1040):
+        for msg in state(t_ms):
+            replies += core.handle(msg)
+    assert core.origin_source == "position"
+    assert origin_error_m(core) < 0.05
+    assert core.counters["origin_corrected"] == 1
+    assert statustexts(replies) == ["RTA origin moved 60 m to fit position"]
+    assert core.origin_requests() == []
+    # an intruder is placed where it flies, not 60 m off
+    core.handle(adsb([800.0, 0.0, -150.0], [-25.0, 0.0, 0.0], ORIGIN))
+    np.testing.assert_allclose(
+        core.traffic.snapshot(1.04).position_ned_m[0], [800.0, 0.0, -150.0], atol=0.5
+    )
+    # home and a GPS_GLOBAL_ORIGIN that disagree with the position do not move it back
+    wrong = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([60.0, 0.0, 0.0])))
+    for msg in [ardupilot_home([60.0, 0.0, 0.0]), *origin_messages_at(wrong)]:
+        core.handle(msg)
+    assert core.origin_source == "position" and origin_error_m(core) < 0.05
+    assert core.counters["origin_disagrees_with_position"] == 1
+
+
+def origin_messages_at(origin):
+    return [over_the_wire(m) for m in telemetry.origin_messages(ENCODER, origin, 0)]
+
+
+def test_a_position_pair_that_agrees_with_the_origin_changes_nothing():
+    core = ready_core()
+    first = core.origin
+    for t_ms in range(1020, 1400, 20):
+        for msg in state(t_ms):
+            assert core.handle(msg) == []
+    assert core.origin is first and core.origin_source == "GPS_GLOBAL_ORIGIN"
+    assert core.counters["origin_corrected"] == 0
+
+
+def test_one_or_two_pairs_off_in_a_row_are_a_glitch():
+    core = ready_core()
+    first = core.origin
+    shifted = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([0.0, 200.0, 0.0])))
+    for t_ms in (1020, 1040, 1060, 1080, 1100):
+        placed_by = shifted if t_ms in (1020, 1040, 1080, 1100) else ORIGIN
+        for msg in state_placed_by(t_ms, placed_by):
+            core.handle(msg)
+    assert core.origin is first, "never three in a row"
+    for msg in state_placed_by(1120, shifted):
+        core.handle(msg)
+    assert core.origin_source == "position", "the third in a row moves it"
+    assert core.origin.to_ned(shifted.lat_deg, shifted.lon_deg, shifted.alt_m) == pytest.approx(
+        np.zeros(3), abs=0.05
+    )
+
+
+def test_pairs_without_a_fix_or_without_a_local_position_at_their_time_are_not_compared():
+    core = ready_core()
+    first = core.origin
+    for t_ms in (1020, 1040, 1060):
+        (attitude, local, global_position, vfr) = state_placed_by(
+            t_ms, GeodeticOrigin(*ORIGIN.to_geodetic(np.array([0.0, 200.0, 0.0])))
+        )
+        no_fix = over_the_wire(ENCODER.global_position_int_encode(t_ms, 0, 0, 0, 0, 0, 0, 0, 0))
+        late = global_position
+        late.time_boot_ms = t_ms + 300  # 0.3 s after the local position it would pair with
+        for msg in (attitude, local, no_fix, vfr):
+            core.handle(msg)
+        core.handle(late)
+    assert core.origin is first and core.counters["origin_corrected"] == 0
+
+
+def test_a_flat_earth_local_frame_far_from_the_origin_is_within_the_tolerance():
+    """ArduPilot's local frame is 0.1-0.2 % off the WGS-84 tangent plane: 20 m at 10 km."""
+    core = ready_core()
+    first = core.origin
+    x = np.array([10_000.0, 0.0, -150.0, 0.0, 0.0, 0.0, 25.0])
+    flat_earth = ORIGIN.to_geodetic(np.array([10_020.0, 0.0, -150.0]))
+    for t_ms in (1020, 1040, 1060, 1080):
+        messages = state_placed_by(t_ms, ORIGIN, x)
+        messages[2] = over_the_wire(
+            ENCODER.global_position_int_encode(
+                t_ms,
+                round(flat_earth[0] * 1e7),
+                round(flat_earth[1] * 1e7),
+                round(flat_earth[2] * 1000),
+                150_000,
+                2500,
+                0,
+                0,
+                0,
+            )
+        )
+        for msg in messages:
+            core.handle(msg)
+    assert core.origin is first and core.counters["origin_corrected"] == 0
+
+
 @pytest.mark.parametrize("bad", [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [2e5, 0.0, 0.0]])
 def test_home_position_with_an_impossible_local_position_is_refused(bad):
     core = RTACore(load_mission(MISSION_PATH))

@@ -15,6 +15,13 @@ the last message allows), is refused (``clock_behind``, ``clock_ahead``) until t
 in a row confirm the jump (see :mod:`rta.daemon.own_state`); a confirmed jump back is
 a reboot, which drops the state and the traffic. :meth:`RTACore.summary` is every counter by reason.
 
+The NED origin comes from GPS_GLOBAL_ORIGIN, or from HOME_POSITION until one comes
+(and GPS_GLOBAL_ORIGIN is asked for again while it stands in). Each GLOBAL_POSITION_INT
+is compared with the LOCAL_POSITION_NED of the same instant: when the origin does not
+place the one at the other (:mod:`rta.daemon.origin_check`), the origin they imply
+replaces it (``origin_corrected``, a STATUSTEXT) and is kept against origin messages
+that disagree with it (``origin_disagrees_with_position``).
+
 For each ATTITUDE_TARGET (DESIGN.md section 6): once the NED origin is known and
 the own state is complete and no older than ``rta.stale_after_s`` on the vehicle's
 clock, and that clock has moved within ``rta.stale_after_s`` of wall time, the
@@ -53,6 +60,7 @@ from fixedwing.mission import Mission
 from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
+from rta.daemon.origin_check import MAX_PAIR_GAP_S, OriginCheck
 from rta.daemon.own_state import CLOCK_JUMP_S, OwnState
 from rta.daemon.setpoints import (
     AutopilotSetpoints,
@@ -149,6 +157,10 @@ class RTACore:
         )
         self.stale_after_s = mission.rta.stale_after_s
         self.origin: GeodeticOrigin | None = None
+        #: What the origin was taken from: "GPS_GLOBAL_ORIGIN", "HOME_POSITION" or
+        #: "position" (GLOBAL_POSITION_INT at LOCAL_POSITION_NED); None while unknown.
+        self.origin_source: str | None = None
+        self._origin_check = OriginCheck()
         self.filter: SafetyFilter | None = None
         self.counters: Counter[str] = Counter()
         #: Wall time of each filter step (``filter_us_*`` gauges of the daemon's last line).
@@ -200,13 +212,16 @@ class RTACore:
                     "autopilot clock went back: it restarted; state, traffic and origin dropped"
                 )
                 self.traffic.set_origin(None)
-                self.origin = self.filter = None
+                self.origin = self.filter = self.origin_source = None
+                self._origin_check.reset()
                 self._newest_setpoint_ms = None
         if kind in _OWN_STATE_TYPES:
             if not self.own.offer(msg):
                 self.count("bad_own_state", f"{kind} rejected: {dict(self.own.rejected)}")
         elif kind in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
             self._set_origin(msg)
+        elif kind == "GLOBAL_POSITION_INT":
+            return self._check_origin(msg)
         elif kind == self.source.message_type:
             return self._setpoint(msg, msg.time_boot_ms)
         return []
@@ -343,8 +358,11 @@ class RTACore:
         """Take the NED origin from GPS_GLOBAL_ORIGIN, or from HOME_POSITION until one comes.
 
         HOME_POSITION gives home both geodetically and as ``(x, y, z)`` in the
-        autopilot's local frame (ArduPilot and PX4 fill both), so the origin is where
-        that places the frame's origin, not home itself.
+        autopilot's local frame, so the origin is where that places the frame's origin,
+        not home itself. PX4 fills ``(x, y, z)``; ArduPilot sends zeros, which is right
+        only while home is its EKF origin: :meth:`_check_origin` catches the rest. Once
+        the origin comes from the position pair, origin messages that disagree with it
+        are counted and ignored.
         """
         lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
         home = msg.get_type() == "HOME_POSITION"
@@ -360,6 +378,13 @@ class RTACore:
         if self.origin is not None:
             if home or np.allclose(self.origin.to_ned(lat, lon, alt), 0.0, atol=0.05):
                 return
+            if self.origin_source == "position":
+                self.count(
+                    "origin_disagrees_with_position",
+                    f"GPS_GLOBAL_ORIGIN {lat:.7f} {lon:.7f} ignored: it does not place "
+                    "GLOBAL_POSITION_INT at LOCAL_POSITION_NED, the origin they give is kept",
+                )
+                return
             log.warning(
                 "NED origin moved to %.7f %.7f %.1f m: map and traffic carried into the new frame",
                 lat,
@@ -367,16 +392,58 @@ class RTACore:
                 alt,
             )
         if any(offset):
-            self.origin = GeodeticOrigin.placing(lat, lon, alt, np.array(offset))
+            origin = GeodeticOrigin.placing(lat, lon, alt, np.array(offset))
         else:
-            self.origin = GeodeticOrigin(lat, lon, alt)
-        self.traffic.set_origin(self.origin)
-        self.filter = SafetyFilter.from_mission(mission_in_frame(self.mission, self.origin))
-        o = self.origin
+            origin = GeodeticOrigin(lat, lon, alt)
         where = (
             f" (home at {offset[0]:.1f} {offset[1]:.1f} {offset[2]:.1f} m)" if any(offset) else ""
         )
-        log.info("NED origin %.7f %.7f %.1f m%s", o.lat_deg, o.lon_deg, o.alt_m, where)
+        self._use_origin(origin, msg.get_type(), where)
+
+    def _use_origin(self, origin: GeodeticOrigin, source: str, note: str = "") -> None:
+        """Put traffic and map into the frame of ``origin`` (taken from ``source``)."""
+        self.origin, self.origin_source = origin, source
+        self._origin_check.reset()
+        self.traffic.set_origin(origin)
+        self.filter = SafetyFilter.from_mission(mission_in_frame(self.mission, origin))
+        log.info(
+            "NED origin %.7f %.7f %.1f m from %s%s",
+            origin.lat_deg,
+            origin.lon_deg,
+            origin.alt_m,
+            source,
+            note,
+        )
+
+    def _check_origin(self, msg: mavlink2.MAVLink_message) -> list[mavlink2.MAVLink_message]:
+        """Compare the origin with GLOBAL_POSITION_INT at LOCAL_POSITION_NED (module docstring).
+
+        A position of exactly 0, 0 (no fix: autopilots fill zeros) or out of range is
+        not compared.
+        """
+        if self.origin is None or (msg.lat == 0 and msg.lon == 0):
+            return []
+        lat, lon, alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
+        if not (abs(lat) <= 90.0 and abs(lon) <= 180.0 and abs(alt) < ORIGIN_MAX_ABS_ALTITUDE_M):
+            self.count("bad_global_position", "GLOBAL_POSITION_INT with an impossible position")
+            return []
+        local = self.own.position_at(msg.time_boot_ms / 1000.0, MAX_PAIR_GAP_S)
+        if local is None:
+            return []
+        corrected = self._origin_check.observe(self.origin, lat, lon, alt, local)
+        if corrected is None:
+            return []
+        offset_m = self._origin_check.last_offset_m
+        log.warning(
+            "the NED origin from %s places GLOBAL_POSITION_INT %.1f m from LOCAL_POSITION_NED: "
+            "the origin they give is used (map and traffic carried into its frame)",
+            self.origin_source,
+            offset_m,
+        )
+        self.counters["origin_corrected"] += 1
+        self._use_origin(corrected, "position")
+        text = f"RTA origin moved {offset_m:.0f} m to fit position"
+        return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
 
     def answer(self, setpoint: DesiredSetpoint) -> list[mavlink2.MAVLink_message]:
         """Filter one setpoint: the command, then any reports; or hold (no command) and say why."""
@@ -460,7 +527,21 @@ class RTACore:
         return True
 
     def origin_requests(self) -> list[mavlink2.MAVLink_message]:
-        """MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN and HOME_POSITION (sent while unknown)."""
+        """MAV_CMD_REQUEST_MESSAGE for what the origin still needs.
+
+        GPS_GLOBAL_ORIGIN and HOME_POSITION while the origin is unknown; GPS_GLOBAL_ORIGIN
+        while HOME_POSITION stands in for it (ArduPilot's home need not be its EKF
+        origin); nothing once the origin is the estimator's.
+        """
+        if self.origin is None:
+            wanted = (
+                mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
+                mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+            )
+        elif self.origin_source == "HOME_POSITION":
+            wanted = (mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,)
+        else:
+            wanted = ()
         return [
             self.encoder.command_long_encode(
                 self.system_id,
@@ -475,10 +556,7 @@ class RTACore:
                 0,
                 0,
             )
-            for message_id in (
-                mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,
-                mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
-            )
+            for message_id in wanted
         ]
 
     def hold(self, reason: str, text: str) -> list[mavlink2.MAVLink_message]:

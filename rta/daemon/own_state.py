@@ -237,6 +237,19 @@ class OwnState:
             return None
         return np.array(self._position[1])
 
+    def position_at(self, t_s: float, max_gap_s: float) -> np.ndarray | None:
+        """LOCAL_POSITION_NED's position (m) carried to vehicle time ``t_s`` along its velocity.
+
+        None without a position, or when its stamp is more than ``max_gap_s`` from ``t_s``.
+        """
+        if self._position is None:
+            return None
+        tp, (n, e, d), (vn, ve, vd) = self._position
+        dt = t_s - tp
+        if not abs(dt) <= max_gap_s:
+            return None
+        return np.array((n + vn * dt, e + ve * dt, d + vd * dt))
+
     def sample(self, t_s: float) -> StateSample | None:
         """The state for a setpoint at vehicle time ``t_s``, or None if a part is missing.
 

@@ -70,6 +70,8 @@ log = logging.getLogger("rta.daemon")
 
 _HEARTBEAT_PERIOD_S = 1.0
 _ANNOUNCE_PERIOD_S = 0.1  # heartbeat period until the autopilot is first heard
+#: How often GPS_GLOBAL_ORIGIN is asked for while HOME_POSITION stands in for it (s).
+_ORIGIN_AGAIN_PERIOD_S = 5.0
 _POLL_S = 0.05
 #: Vehicle time between expiries of the traffic table (s): on the vehicle's clock, as the
 #: tracks age. With a wall-clock period, a lockstep flight at 30x real time counted an
@@ -357,11 +359,15 @@ class RTADaemon:
                     mavlink2.MAV_STATE_ACTIVE,
                 )
             )
-        if self.core.origin is None and now - self._last_origin_request >= _HEARTBEAT_PERIOD_S:
-            # at once when the origin goes (an autopilot reboot), then once a second
-            self._last_origin_request = now
-            for request in self.core.origin_requests():
-                self._send(request)
+        # once a second while the origin is unknown (at once after a reboot); while
+        # HOME_POSITION stands in, GPS_GLOBAL_ORIGIN every few seconds
+        period = _HEARTBEAT_PERIOD_S if self.core.origin is None else _ORIGIN_AGAIN_PERIOD_S
+        if now - self._last_origin_request >= period:
+            requests = self.core.origin_requests()
+            if requests:
+                self._last_origin_request = now
+                for request in requests:
+                    self._send(request)
         if now - self._last_check >= _HEARTBEAT_PERIOD_S:
             self._last_check = now
             if not heard:
