@@ -812,16 +812,46 @@ def test_the_core_holds_when_the_setpoint_is_far_ahead_of_the_state():
     assert core.handle(setpoint(1000 + stale_after_ms + 60)) == []
     assert core.counters["held_stale_state"] == 3
 
-    for msg in state(1600):  # fresh telemetry again: answers again
-        core.handle(msg)
-    assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(1600)))
-    # the state stops again while the setpoints go on: a new episode is reported again
-    replies = {t_ms: kinds(core.handle(setpoint(t_ms))) for t_ms in range(1620, 2201, 20)}
-    assert all(replies[t_ms] == ["SET_ATTITUDE_TARGET"] for t_ms in range(1620, 2101, 20))
-    assert replies[2120] == ["STATUSTEXT"]
-    assert all(replies[t_ms] == [] for t_ms in range(2140, 2201, 20))
+    for t_ms in range(1600, 3601, 20):  # fresh telemetry again: answers again
+        for msg in state(t_ms):
+            core.handle(msg)
+        assert "SET_ATTITUDE_TARGET" in kinds(core.handle(setpoint(t_ms)))
+    # the state stops again while the setpoints go on: a new episode, 2 s after the
+    # first report, is reported again
+    replies = {t_ms: kinds(core.handle(setpoint(t_ms))) for t_ms in range(3620, 4201, 20)}
+    assert all(replies[t_ms] == ["SET_ATTITUDE_TARGET"] for t_ms in range(3620, 4101, 20))
+    assert replies[4120] == ["STATUSTEXT"]
+    assert all(replies[t_ms] == [] for t_ms in range(4140, 4201, 20))
     assert core.counters["held_stale_state"] == 3 + 5
-    assert core.counters["setpoints_answered"] == 2 + 25
+    assert core.counters["setpoints_answered"] == 1 + 101 + 25
+
+
+def test_a_stream_that_comes_just_too_slowly_is_reported_once_every_2_s():
+    """LOCAL_POSITION_NED at 2 Hz stamped 20 ms before it is sent: every other second
+    one setpoint finds it 0.52 s old. Each such hold is counted; one in 2 s is reported."""
+    core = ready_core(t_ms=1000)
+    reports, held_before = [], core.counters["held_stale_state"]
+    for t_ms in range(1020, 7001, 20):
+        attitude, local, _, vfr = state(t_ms)
+        messages = [attitude, vfr]
+        if t_ms % 500 == 480:  # the position of 20 ms before, twice a second
+            messages.append(state(t_ms - 20)[1])
+        for msg in messages:
+            core.handle(msg)
+        reports += statustexts(core.handle(setpoint(t_ms + 20)))
+    held = core.counters["held_stale_state"] - held_before
+    assert held >= 6, "the position is 0.52 s old once per period"
+    assert reports and all(text.startswith("RTA holding: own state 0.5") for text in reports)
+    assert reports[0].endswith("s old (position)")
+    assert len(reports) <= 3 + 1, f"{len(reports)} reports in 6 s of vehicle time"
+
+
+def test_a_hold_names_what_is_missing():
+    core = RTACore(load_mission(MISSION_PATH))
+    for msg in [*origin_messages(), *state(1000)[:3]]:  # no VFR_HUD
+        core.handle(msg)
+    (report,) = core.handle(setpoint(1000))
+    assert report.text == "RTA holding: no airspeed yet"
 
 
 def test_the_core_holds_when_part_of_the_state_is_stale():

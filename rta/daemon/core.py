@@ -61,7 +61,7 @@ from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
 from rta.daemon.origin_check import MAX_PAIR_GAP_S, OriginCheck
-from rta.daemon.own_state import CLOCK_JUMP_S, OwnState
+from rta.daemon.own_state import CLOCK_JUMP_S, PART_OF, OwnState
 from rta.daemon.setpoints import (
     AutopilotSetpoints,
     ControllerSetpoints,
@@ -168,6 +168,8 @@ class RTACore:
         self.infeasible_steps = 0
         self.last_answer: Answer | None = None
         self.holding: str | None = None
+        self._hold_reported_s: dict[str, float] = {}  # vehicle time of each reason's last report
+        self._hold_announced = False
         self._newest_setpoint_ms: int | None = None
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
         self._last_infeasible_ms: int | None = None
@@ -452,16 +454,27 @@ class RTACore:
         if self.filter is None:
             return self.hold("no_origin", "waiting for the NED origin")
         if sample is None:
-            return self.hold("no_state", "own state incomplete")
+            missing = self.own.missing()
+            return self.hold(
+                "no_state",
+                f"no {', '.join(PART_OF[kind] for kind in missing)} yet",
+                f" ({', '.join(missing)} not received)",
+            )
         if abs(sample.age_s) > self.stale_after_s:
             if sample.age_s >= 0.0:
-                return self.hold("stale_state", f"own state {sample.age_s:.2f} s old")
+                return self.hold(
+                    "stale_state",
+                    f"own state {sample.age_s:.2f} s old ({PART_OF[sample.oldest]})",
+                    f" (the newest {sample.oldest}: it must come at least every "
+                    f"rta.stale_after_s = {self.stale_after_s:g} s)",
+                )
             return self.hold("stale_state", f"setpoint {-sample.age_s:.2f} s behind the state")
         stopped_s = self.own.clock_stopped_s()
         if stopped_s > self.stale_after_s:
             return self.hold("clock_stopped", f"autopilot clock stopped {stopped_s:.2f} s")
         if self.holding is not None:
-            log.info("filtering again (was holding: %s)", self.holding)
+            if self._hold_announced:
+                log.info("filtering again (was holding: %s)", self.holding)
             self.holding = None
         snapshot = self.traffic.snapshot(t_s)
         started = time.perf_counter()
@@ -559,13 +572,30 @@ class RTACore:
             for message_id in wanted
         ]
 
-    def hold(self, reason: str, text: str) -> list[mavlink2.MAVLink_message]:
-        """Count a setpoint not answered; report the first of each episode."""
+    def hold(self, reason: str, text: str, detail: str = "") -> list[mavlink2.MAVLink_message]:
+        """Count a setpoint not answered; report the first of each episode.
+
+        An episode that begins less than 2 s of vehicle time after the last reported one
+        of the same reason is only counted (as the other reports are limited): a stream
+        that comes just too slowly flaps between holding and answering, and a CRITICAL
+        report every second drowned the ground station. ``detail`` goes to the log line
+        only (the STATUSTEXT has 50 bytes).
+        """
         self.counters[f"held_{reason}"] += 1
         if self.holding == reason:
             return []
         self.holding = reason
-        log.warning("%s: not answering setpoints", text)
+        now_s = self.own.latest_vehicle_time_s
+        last_s = self._hold_reported_s.get(reason)
+        self._hold_announced = (
+            last_s is None
+            or not math.isfinite(now_s)
+            or not 0.0 <= now_s - last_s < _REPORT_PERIOD_S
+        )
+        if not self._hold_announced:
+            return []
+        self._hold_reported_s[reason] = now_s
+        log.warning("%s%s: not answering setpoints", text, detail)
         return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA holding: {text}")]
 
     def status(self, severity: int, text: str) -> mavlink2.MAVLink_message:

@@ -58,6 +58,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.plausible import MAX_AIRSPEED_MPS
 
 __all__ = [
+    "PART_OF",
     "CLOCK_JUMP_S",
     "CLOCK_JUMP_CONFIRMATIONS",
     "CLOCK_JUMP_SILENCE_S",
@@ -79,12 +80,20 @@ CLOCK_JUMP_SILENCE_S = 0.25
 MAX_CLOCK_RATE = 5.0
 
 
+#: What each own-state message gives, for the daemon's reports.
+PART_OF = {"ATTITUDE": "attitude", "LOCAL_POSITION_NED": "position", "VFR_HUD": "airspeed"}
+
+
 @dataclass(frozen=True)
 class StateSample:
-    """The assembled state and the age of its oldest part (s, vehicle clock)."""
+    """The assembled state, the age of its oldest part (s, vehicle clock) and that part.
+
+    ``oldest`` is the message type of the oldest part (a key of :data:`PART_OF`).
+    """
 
     x: np.ndarray
     age_s: float
+    oldest: str
 
 
 class OwnState:
@@ -265,4 +274,14 @@ class OwnState:
         )
         dt = t_s - tp
         x = np.array((n + vn * dt, e + ve * dt, d + vd * dt, *angles, airspeed))
-        return StateSample(x=x, age_s=t_s - min(tp, ta, tv))
+        oldest_s, oldest = min((tp, "LOCAL_POSITION_NED"), (ta, "ATTITUDE"), (tv, "VFR_HUD"))
+        return StateSample(x=x, age_s=t_s - oldest_s, oldest=oldest)
+
+    def missing(self) -> list[str]:
+        """The own-state messages not received since the start (or the last reboot)."""
+        parts = (
+            ("ATTITUDE", self._attitude),
+            ("LOCAL_POSITION_NED", self._position),
+            ("VFR_HUD", self._airspeed),
+        )
+        return [kind for kind, part in parts if part is None]
