@@ -381,6 +381,11 @@ class CylinderObstacle(_Section):
 Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
 
 
+#: Shortest ``rta.horizon_s`` (s): an object enters the QP only when it could reach its
+#: sphere this soon, and with 1 s a head-on intruder at 25 m/s entered too late to avoid
+#: (every filter collided), with 2 s the margin was lost.
+MIN_HORIZON_S = 5.0
+
 #: A weight of ``W`` (no unit): within twelve orders of magnitude of each other.
 _Weight = _within(1.0e-6, 1.0e6)
 
@@ -405,7 +410,7 @@ class RTA(_Section):
     slack_weight: Annotated[float, BeforeValidator(_number), Field(ge=1.0e-3, le=1.0e12)] = Field(
         1.0e6, description="rho, weight of the squared slack of each barrier row"
     )
-    horizon_s: _within(1.0, 3600.0) = Field(
+    horizon_s: _within(MIN_HORIZON_S, 3600.0) = Field(
         60.0, description="an object enters the QP when it could be reached this soon"
     )
     stale_after_s: Annotated[Positive, Field(le=10.0)] = Field(
@@ -602,7 +607,15 @@ CROSS_CHECKS = (
     "with traffic, "
     "`rta.track_timeout_s` longer than the simulated ADS-B period",
     "`mavlink.rta_component_id` differs from `mavlink.autopilot_component_id`",
+    "`rta.slack_weight` at least 10,000 times the largest of `rta.weights`",
 )
+
+#: Smallest ``rta.slack_weight`` per unit of the largest ``rta.weights`` entry. A binding
+#: row gives way by about ``W / (rho p)`` of the correction it asks for (``p`` its
+#: priority, 0.1 for every object but the soonest), so below this the QP relaxes rows it
+#: could keep and reports them infeasible: at ``rho / W`` = 100 a crossing intruder cost
+#: 545 "infeasible" steps instead of 2, at 1e-3 the filter let a head-on intruder through.
+MIN_SLACK_TO_WEIGHT = 1.0e4
 
 
 def _cross_check(m: Mission) -> list[tuple[str, str]]:
@@ -762,6 +775,16 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
                 "sim.telemetry_hz",
                 f"expected a rate whose period is a whole number of sim.dt_s = {m.sim.dt_s} s, "
                 f"found {m.sim.telemetry_hz} Hz",
+            )
+        )
+    largest_weight = max(m.rta.weights)
+    if not m.rta.slack_weight >= MIN_SLACK_TO_WEIGHT * largest_weight:
+        problems.append(
+            (
+                "rta.slack_weight",
+                f"expected at least {MIN_SLACK_TO_WEIGHT:g} times the largest of rta.weights "
+                f"({MIN_SLACK_TO_WEIGHT * largest_weight:g}): a smaller one lets the QP relax "
+                f"barrier rows it could keep, found {m.rta.slack_weight:g}",
             )
         )
     ids = m.mavlink

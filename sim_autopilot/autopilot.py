@@ -71,6 +71,11 @@ RECOVERY_STEPS = 50
 MIN_ANSWER_WINDOW_S = 0.005
 RTA_SILENCE_S = 2.0
 _PREFLIGHT_REPEAT_S = 0.2
+#: After the last step, how long (s) the autopilot still reads what the RTA sent with its
+#: last answer: the reports (RTA_INFEAS) follow the command, and in lockstep the step
+#: ends at the command, so the last step's count was lost (one infeasible step short of
+#: ``rta sim``).
+_LAST_REPORTS_S = 0.02
 _HEARTBEAT_PERIOD_S = 1.0
 _ORIGIN_PERIOD_S = 1.0
 _INFEASIBLE_NAME = "RTA_INFEAS"
@@ -159,6 +164,7 @@ class MockAutopilot:
             wall_start = time.monotonic()
             while not self.flight.done and not self._stop:
                 self._control_step(wall_start)
+            self._read_until(time.monotonic() + _LAST_REPORTS_S, answer_ms=-1, stop_at_answer=False)
             result = self.result()
             if self.options.result_path is not None:
                 write_result(result, self.options.result_path)

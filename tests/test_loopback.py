@@ -183,3 +183,17 @@ def test_a_waypoint_turn_with_nothing_near_is_not_filtered_over_udp(tmp_path):
     assert result["max_path_deviation_m"] == pytest.approx(
         simulate(mission).result["max_path_deviation_m"], rel=0.05, abs=0.5
     )
+
+
+def test_the_last_steps_infeasible_count_reaches_the_result_over_udp(tmp_path):
+    """The autopilot counts infeasible steps from the RTA's RTA_INFEAS reports, which
+    follow the command. In lockstep a step ends at the command, so the last step's
+    report was lost and the result was one short of ``rta sim`` (an audit's finding)."""
+    mission = load_mission(CONFIGS / "uav-tower-25.yaml").with_filter("c3bf")
+    mission = mission.model_copy(
+        update={"sim": mission.sim.model_copy(update={"duration_s": 10.0})}
+    )
+    expected = simulate(mission, keep_steps=True, keep_trace=False)
+    assert expected.steps[-1].infeasible, "the flight must end on an infeasible step"
+    result = run_loopback(mission, tmp_path).result
+    assert result["infeasible_steps"] == expected.result["infeasible_steps"]

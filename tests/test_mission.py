@@ -624,7 +624,22 @@ IMPOSSIBLE_VALUES = [
     case("tiny-gamma", put("rta.gamma", 1e-300), "rta.gamma", ">= 0.001, found 1e-300$"),
     case("tiny-molnar-mu", put("rta.molnar_mu", 1e-300), "rta.molnar_mu", ">= 1e-08"),
     case("tiny-dt", put("sim.dt_s", 1e-300), "sim.dt_s", ">= 0.0001, found 1e-300$"),
-    case("tiny-horizon", put("rta.horizon_s", 1e-300), "rta.horizon_s", ">= 1.0"),
+    case("tiny-horizon", put("rta.horizon_s", 1e-300), "rta.horizon_s", ">= 5.0"),
+    # an object entered the QP too late to avoid: every filter hit a head-on intruder
+    case("short-horizon", put("rta.horizon_s", 2.0), "rta.horizon_s", ">= 5.0, found 2.0$"),
+    # the QP relaxed rows it could keep and let a head-on intruder through
+    case(
+        "soft-rows",
+        put("rta.slack_weight", 1.0e-3),
+        "rta.slack_weight",
+        "at least 10000 times the largest of rta.weights",
+    ),
+    case(
+        "soft-rows-for-the-weights",
+        put("rta.weights", [1.0, 1.0e6, 1.0e6]),
+        "rta.slack_weight",
+        r"\(1e\+10\).*found 1e\+06$",
+    ),
     case("endless-stale-age", put("rta.stale_after_s", 1e300), "rta.stale_after_s", "<= 10.0"),
     case("endless-track", put("rta.track_timeout_s", 1e300), "rta.track_timeout_s", "<= 600.0"),
     case("tiny-weight", put("rta.weights", [1e-300, 1, 1]), "rta.weights[0]", ">= 1e-06"),
@@ -708,7 +723,7 @@ IMPOSSIBLE_VALUES = [
     case("zero-duration", put("sim.duration_s", 0), "sim.duration_s", "> 0"),
     case("zero-adsb-rate", put("sim.adsb_hz", 0), "sim.adsb_hz", "> 0"),
     case("zero-gamma", put("rta.gamma", 0), "rta.gamma", ">= 0.001, found 0$"),
-    case("negative-horizon", put("rta.horizon_s", -5), "rta.horizon_s", ">= 1.0"),
+    case("negative-horizon", put("rta.horizon_s", -5), "rta.horizon_s", ">= 5.0"),
     case("zero-max-tracks", put("rta.max_tracks", 0), "rta.max_tracks", ">= 1, found 0$"),
     case("too-many-barriers", put("rta.max_barriers", 2000), "rta.max_barriers", "<= 1024"),
     *[
