@@ -846,6 +846,26 @@ def test_a_stream_that_comes_just_too_slowly_is_reported_once_every_2_s():
     assert len(reports) <= 3 + 1, f"{len(reports)} reports in 6 s of vehicle time"
 
 
+def test_the_yaw_rate_sent_is_never_that_of_a_speed_below_the_stall_speed():
+    """A failed pitot says 0 m/s: the coordinated yaw rate at the model's 1 m/s floor was
+    sent (97 deg/s at a 10 deg bank); the command uses the stall speed instead."""
+    core = RTACore(load_mission(MISSION_PATH))
+    bank = math.radians(10.0)
+    attitude, local, global_position, vfr = state(1000, roll_rad=bank)
+    vfr.airspeed = 0.0
+    for msg in [*origin_messages(), attitude, local, global_position, vfr]:
+        core.handle(msg)
+    (command, *_) = core.handle(setpoint(1000))
+    assert command.get_type() == "SET_ATTITUDE_TARGET"
+    stall_mps = core.mission.vehicle.limits.speed_mps[0]
+    assert command.body_yaw_rate == pytest.approx(9.81 * math.sin(bank) / stall_mps, rel=1e-6)
+    # at a real airspeed, the coordinated yaw rate of that airspeed
+    for msg in state(1020, roll_rad=bank):
+        core.handle(msg)
+    (command, *_) = core.handle(setpoint(1020))
+    assert command.body_yaw_rate == pytest.approx(9.81 * math.sin(bank) / 25.0, rel=1e-6)
+
+
 def test_a_hold_names_what_is_missing():
     core = RTACore(load_mission(MISSION_PATH))
     for msg in [*origin_messages(), *state(1000)[:3]]:  # no VFR_HUD

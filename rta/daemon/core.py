@@ -156,6 +156,7 @@ class RTACore:
             mission.rta.max_tracks, mission.rta.track_timeout_s, mission.vehicle.icao
         )
         self.stale_after_s = mission.rta.stale_after_s
+        self._stall_speed_mps = mission.vehicle.limits.speed_mps[0]
         self.origin: GeodeticOrigin | None = None
         #: What the origin was taken from: "GPS_GLOBAL_ORIGIN", "HOME_POSITION" or
         #: "position" (GLOBAL_POSITION_INT at LOCAL_POSITION_NED); None while unknown.
@@ -495,9 +496,21 @@ class RTACore:
             [1.0, 0.0, 0.0, 0.0],
             float(result.u[1]),
             float(result.u[2]),
-            dubins.coordinated_yaw_rate(x),
+            self._commanded_yaw_rate(x),
             self.thrust_map.thrust_from_accel(float(result.u[0])),
         )
+
+    def _commanded_yaw_rate(self, x: np.ndarray) -> float:
+        """The coordinated yaw rate (rad/s) sent with a command, at the stall speed or faster.
+
+        No fixed-wing holds a coordinated turn below its stall speed
+        (``vehicle.limits.speed_mps``), and a failed pitot (an airspeed of 0, which is
+        believed: docs/reliability.md) made the yaw rate sent that of the model's 1 m/s
+        floor, 97 deg/s at a 10 deg bank, for the autopilot to fly.
+        """
+        state = x.tolist()
+        state[6] = max(state[6], self._stall_speed_mps)
+        return dubins.coordinated_yaw_rate(state)
 
     def _reports(
         self, setpoint: DesiredSetpoint, result: FilterResult
