@@ -994,9 +994,12 @@ def test_an_ardupilot_home_away_from_its_ekf_origin_is_replaced_by_the_position_
     requests = core.origin_requests()
     assert [round(r.param1) for r in requests] == [mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN]
     replies = []
-    for t_ms in (1000, 1020, 1040):
+    for t_ms in range(1000, 2981, 20):  # not yet: the pairs must disagree for 2 s
         for msg in state(t_ms):
             replies += core.handle(msg)
+    assert core.origin_source == "HOME_POSITION"
+    for msg in state(3000):
+        replies += core.handle(msg)
     assert core.origin_source == "position"
     assert origin_error_m(core) < 0.05
     assert core.counters["origin_corrected"] == 1
@@ -1005,7 +1008,7 @@ def test_an_ardupilot_home_away_from_its_ekf_origin_is_replaced_by_the_position_
     # an intruder is placed where it flies, not 60 m off
     core.handle(adsb([800.0, 0.0, -150.0], [-25.0, 0.0, 0.0], ORIGIN))
     np.testing.assert_allclose(
-        core.traffic.snapshot(1.04).position_ned_m[0], [800.0, 0.0, -150.0], atol=0.5
+        core.traffic.snapshot(3.0).position_ned_m[0], [800.0, 0.0, -150.0], atol=0.5
     )
     # home and a GPS_GLOBAL_ORIGIN that disagree with the position do not move it back
     wrong = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([60.0, 0.0, 0.0])))
@@ -1029,21 +1032,43 @@ def test_a_position_pair_that_agrees_with_the_origin_changes_nothing():
     assert core.counters["origin_corrected"] == 0
 
 
-def test_one_or_two_pairs_off_in_a_row_are_a_glitch():
+@pytest.mark.parametrize(
+    "glitch", [[0.0, 200.0, 0.0], [0.0, 50.0, 0.0], [0.0, 0.0, -18_850.0]], ids=str
+)
+def test_a_glitch_of_global_position_alone_does_not_move_the_frame(glitch):
+    """A receiver's GLOBAL_POSITION_INT off for up to 1.9 s while the local position is
+    right (an altitude of 19 km once moved the frame and the ceiling row dived)."""
     core = ready_core()
     first = core.origin
+    shifted = GeodeticOrigin(*ORIGIN.to_geodetic(np.array(glitch)))
+    replies = []
+    for t_ms in range(1020, 2921, 20):
+        for msg in state_placed_by(t_ms, shifted):
+            replies += core.handle(msg)
+    for t_ms in range(2940, 3200, 20):  # back, and off again: the candidate starts afresh
+        for msg in state_placed_by(t_ms, ORIGIN if t_ms < 3000 else shifted):
+            replies += core.handle(msg)
+    assert core.origin is first and statustexts(replies) == []
+
+
+def test_a_frame_that_stays_moved_for_2_s_is_followed():
+    """An estimator whose local frame moved (its origin reset in flight) with no
+    GPS_GLOBAL_ORIGIN: after 2 s the pairs give the frame."""
+    core = ready_core()
     shifted = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([0.0, 200.0, 0.0])))
-    for t_ms in (1020, 1040, 1060, 1080, 1100):
-        placed_by = shifted if t_ms in (1020, 1040, 1080, 1100) else ORIGIN
-        for msg in state_placed_by(t_ms, placed_by):
-            core.handle(msg)
-    assert core.origin is first, "never three in a row"
-    for msg in state_placed_by(1120, shifted):
-        core.handle(msg)
-    assert core.origin_source == "position", "the third in a row moves it"
+    replies = []
+    for t_ms in range(1020, 3041, 20):
+        for msg in state_placed_by(t_ms, shifted):
+            replies += core.handle(msg)
+    assert core.origin_source == "position"
+    assert statustexts(replies) == ["RTA origin moved 200 m to fit position"]
     assert core.origin.to_ned(shifted.lat_deg, shifted.lon_deg, shifted.alt_m) == pytest.approx(
         np.zeros(3), abs=0.05
     )
+    # the autopilot's new origin, when it comes, is the same frame: nothing to say
+    for msg in origin_messages_at(shifted):
+        assert core.handle(msg) == []
+    assert core.counters["origin_disagrees_with_position"] == 0
 
 
 def test_pairs_without_a_fix_or_without_a_local_position_at_their_time_are_not_compared():
@@ -1062,13 +1087,14 @@ def test_pairs_without_a_fix_or_without_a_local_position_at_their_time_are_not_c
     assert core.origin is first and core.counters["origin_corrected"] == 0
 
 
-def test_a_flat_earth_local_frame_far_from_the_origin_is_within_the_tolerance():
-    """ArduPilot's local frame is 0.1-0.2 % off the WGS-84 tangent plane: 20 m at 10 km."""
+def test_a_flat_earth_local_frame_far_from_the_origin_is_followed_quietly():
+    """ArduPilot's local frame is 0.1-0.2 % off the WGS-84 tangent plane: 20 m at 10 km.
+    Near the aircraft the frame is made to fit it, without a STATUSTEXT for such moves."""
     core = ready_core()
-    first = core.origin
     x = np.array([10_000.0, 0.0, -150.0, 0.0, 0.0, 0.0, 25.0])
-    flat_earth = ORIGIN.to_geodetic(np.array([10_020.0, 0.0, -150.0]))
-    for t_ms in (1020, 1040, 1060, 1080):
+    flat_earth = ORIGIN.to_geodetic(np.array([10_008.0, 0.0, -150.0]))
+    replies = []
+    for t_ms in range(1020, 3041, 20):
         messages = state_placed_by(t_ms, ORIGIN, x)
         messages[2] = over_the_wire(
             ENCODER.global_position_int_encode(
@@ -1084,8 +1110,21 @@ def test_a_flat_earth_local_frame_far_from_the_origin_is_within_the_tolerance():
             )
         )
         for msg in messages:
-            core.handle(msg)
-    assert core.origin is first and core.counters["origin_corrected"] == 0
+            replies += core.handle(msg)
+    assert core.origin_source == "position" and core.counters["origin_corrected"] == 1
+    assert statustexts(replies) == []
+    # the ADS-B report of an aircraft 500 m north of the own one lands 500 m north of it
+    intruder = ORIGIN.to_geodetic(np.array([10_508.0, 0.0, -150.0]))
+    report = adsb([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], ORIGIN)
+    report.lat, report.lon = round(intruder[0] * 1e7), round(intruder[1] * 1e7)
+    core.handle(report)
+    placed = core.traffic.snapshot(3.04).position_ned_m[0]
+    assert placed[0] == pytest.approx(10_500.0, abs=0.5)
+    # the stated origin does not fit this frame here: kept out, counted
+    for msg in origin_messages():
+        core.handle(msg)
+    assert core.origin_source == "position"
+    assert core.counters["origin_disagrees_with_position"] == 1
 
 
 @pytest.mark.parametrize("bad", [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [2e5, 0.0, 0.0]])

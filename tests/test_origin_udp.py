@@ -32,10 +32,19 @@ STEP_MS = 20
 SPEED_MPS = 25.0
 
 
-def test_the_daemon_moves_an_ardupilot_home_origin_to_the_position_and_avoids(tmp_path):
+@pytest.mark.parametrize(
+    ("home_north_m", "start_east_m"),
+    [(60.0, 0.0), (35.0, 3000.0)],
+    ids=["home-60-m-off", "home-35-m-off-3-km-out"],
+)
+def test_the_daemon_moves_an_ardupilot_home_origin_to_the_position_and_avoids(
+    tmp_path, home_north_m, start_east_m
+):
+    """The second case is a daemon (re)started 3 km from the EKF origin: a first version
+    of the check allowed 10 m + 1 % of that distance and never corrected 35 m."""
     mission = load_mission(CONFIG).with_filter("c3bf")
     origin = GeodeticOrigin(mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m)
-    home = origin.to_geodetic(np.array([60.0, 0.0, 0.0]))
+    home = origin.to_geodetic(np.array([home_north_m, 0.0, 0.0]))
     config, port = daemon_config(mission, tmp_path / "m.yaml")
     autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
     mav = autopilot.mav
@@ -53,7 +62,8 @@ def test_the_daemon_moves_an_ardupilot_home_origin_to_the_position_and_avoids(tm
         for step in range(250):  # 5 s of flight at 50 Hz, at about real time
             t_ms = 10_000 + step * STEP_MS
             t_s = step * STEP_MS / 1000.0
-            x = np.array([0.0, SPEED_MPS * t_s, -150.0, 0.0, 0.0, math.pi / 2, SPEED_MPS])
+            east = start_east_m + SPEED_MPS * t_s
+            x = np.array([0.0, east, -150.0, 0.0, 0.0, math.pi / 2, SPEED_MPS])
             out = telemetry.state_messages(mav, t_ms, x, np.zeros(3), 0.45, origin)
             if step % 50 == 0:
                 out.append(
@@ -68,7 +78,7 @@ def test_the_daemon_moves_an_ardupilot_home_origin_to_the_position_and_avoids(tm
                 lat, lon, alt = (round(home[0] * 1e7), round(home[1] * 1e7), round(home[2] * 1e3))
                 out.append(mav.home_position_encode(lat, lon, alt, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))
             if step % 25 == 0:  # the intruder head-on, 1000 m ahead at t = 0, at 2 Hz
-                intruder = np.array([0.0, 1000.0 - SPEED_MPS * t_s, -150.0])
+                intruder = np.array([0.0, start_east_m + 1000.0 - SPEED_MPS * t_s, -150.0])
                 out.append(
                     telemetry.adsb_vehicle(
                         mav, 0xA1B2C3, "HEADON", intruder, np.array([0.0, -SPEED_MPS, 0.0]), origin
@@ -89,5 +99,5 @@ def test_the_daemon_moves_an_ardupilot_home_origin_to_the_position_and_avoids(tm
         daemon.terminate()  # SIGTERM to our own child's pid
         daemon.wait(timeout=10)
     assert answers > 100, f"only {answers} setpoints answered"
-    assert "RTA origin moved 60 m to fit position" in texts
+    assert f"RTA origin moved {home_north_m:.0f} m to fit position" in texts
     assert any(t.startswith("RTA intervening") for t in texts), texts

@@ -17,10 +17,11 @@ a reboot, which drops the state and the traffic. :meth:`RTACore.summary` is ever
 
 The NED origin comes from GPS_GLOBAL_ORIGIN, or from HOME_POSITION until one comes
 (and GPS_GLOBAL_ORIGIN is asked for again while it stands in). Each GLOBAL_POSITION_INT
-is compared with the LOCAL_POSITION_NED of the same instant: when the origin does not
-place the one at the other (:mod:`rta.daemon.origin_check`), the origin they imply
-replaces it (``origin_corrected``, a STATUSTEXT) and is kept against origin messages
-that disagree with it (``origin_disagrees_with_position``).
+is compared with the LOCAL_POSITION_NED of the same instant: when the origin places the
+one more than 3 m from the other for 2 s (:mod:`rta.daemon.origin_check`), the origin
+they imply replaces it (``origin_corrected``; a STATUSTEXT when it moved 10 m or more).
+A GPS_GLOBAL_ORIGIN that does not fit the latest pair is then ignored
+(``origin_disagrees_with_position``).
 
 For each ATTITUDE_TARGET (DESIGN.md section 6): once the NED origin is known and
 the own state is complete and no older than ``rta.stale_after_s`` on the vehicle's
@@ -60,7 +61,7 @@ from fixedwing.mission import Mission
 from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
-from rta.daemon.origin_check import MAX_PAIR_GAP_S, OriginCheck
+from rta.daemon.origin_check import CONFIRM_S, MAX_PAIR_GAP_S, OriginCheck
 from rta.daemon.own_state import CLOCK_JUMP_S, PART_OF, OwnState
 from rta.daemon.setpoints import (
     AutopilotSetpoints,
@@ -84,6 +85,9 @@ _SETPOINT_PROBLEMS = {
     "setpoint_non_finite": "not finite",
     "setpoint_thrust_out_of_range": "thrust outside 0..1",
 }
+#: A move of the origin to fit the position this large (m) or more is reported in a STATUSTEXT
+#: (smaller ones follow a flat-earth local frame as the aircraft flies).
+_LOUD_ORIGIN_MOVE_M = 10.0
 #: Largest believable distance (m) of HOME_POSITION from the autopilot's local origin.
 _MAX_HOME_OFFSET_M = 100_000.0
 _OWN_STATE_TYPES = frozenset({"ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD"})
@@ -364,8 +368,9 @@ class RTACore:
         autopilot's local frame, so the origin is where that places the frame's origin,
         not home itself. PX4 fills ``(x, y, z)``; ArduPilot sends zeros, which is right
         only while home is its EKF origin: :meth:`_check_origin` catches the rest. Once
-        the origin comes from the position pair, origin messages that disagree with it
-        are counted and ignored.
+        the origin comes from the position pairs, a GPS_GLOBAL_ORIGIN is taken only if it
+        fits the latest pair (within 3 m); others are counted and ignored, and HOME_POSITION
+        never replaces an origin.
         """
         lat, lon, alt = msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0
         home = msg.get_type() == "HOME_POSITION"
@@ -381,7 +386,9 @@ class RTACore:
         if self.origin is not None:
             if home or np.allclose(self.origin.to_ned(lat, lon, alt), 0.0, atol=0.05):
                 return
-            if self.origin_source == "position":
+            if self.origin_source == "position" and not self._origin_check.agrees(
+                GeodeticOrigin(lat, lon, alt)
+            ):
                 self.count(
                     "origin_disagrees_with_position",
                     f"GPS_GLOBAL_ORIGIN {lat:.7f} {lon:.7f} ignored: it does not place "
@@ -433,19 +440,25 @@ class RTACore:
         local = self.own.position_at(msg.time_boot_ms / 1000.0, MAX_PAIR_GAP_S)
         if local is None:
             return []
-        corrected = self._origin_check.observe(self.origin, lat, lon, alt, local)
+        corrected = self._origin_check.observe(
+            self.origin, msg.time_boot_ms / 1000.0, lat, lon, alt, local
+        )
         if corrected is None:
             return []
-        offset_m = self._origin_check.last_offset_m
-        log.warning(
-            "the NED origin from %s places GLOBAL_POSITION_INT %.1f m from LOCAL_POSITION_NED: "
-            "the origin they give is used (map and traffic carried into its frame)",
+        miss_m = self._origin_check.last_miss_m
+        loud = miss_m >= _LOUD_ORIGIN_MOVE_M
+        (log.warning if loud else log.info)(
+            "the NED origin from %s placed GLOBAL_POSITION_INT %.1f m from LOCAL_POSITION_NED "
+            "for %g s: the origin they give is used (map and traffic carried into its frame)",
             self.origin_source,
-            offset_m,
+            miss_m,
+            CONFIRM_S,
         )
         self.counters["origin_corrected"] += 1
         self._use_origin(corrected, "position")
-        text = f"RTA origin moved {offset_m:.0f} m to fit position"
+        if not loud:
+            return []
+        text = f"RTA origin moved {miss_m:.0f} m to fit position"
         return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
 
     def answer(self, setpoint: DesiredSetpoint) -> list[mavlink2.MAVLink_message]:

@@ -1,26 +1,31 @@
-"""Is the NED origin the autopilot's? A check against its own position in both frames.
+"""The NED origin that fits the autopilot's own position in both of its frames.
 
 GLOBAL_POSITION_INT and LOCAL_POSITION_NED are the estimator's position at one
-instant, geodetically and in its local frame; the local frame's origin is the point
-that places the first at the second (:meth:`GeodeticOrigin.placing`). The daemon needs
-exactly that frame: it puts ADS-B traffic (geodetic) and the map into it, next to the
-own position it reads from LOCAL_POSITION_NED.
+instant, geodetically and in its local frame; the local frame's origin is then the
+point that places the first at the second (:meth:`GeodeticOrigin.placing`). That is
+the frame the daemon needs: it puts ADS-B traffic (geodetic) and the map into it, next
+to the own position it reads from LOCAL_POSITION_NED.
 
 An origin stated by a message can be wrong. ArduPilot sends HOME_POSITION with
 ``x = y = z = 0`` whatever its EKF origin (``GCS_MAVLINK::send_home_position``), and
 home is set again at arming, so an origin taken from that home shifted the frame by
-the distance from the EKF origin to home: every intruder was placed that far from
-where it flew, and in an audit a head-on intruder 60 m off in this way was not
-avoided (0.25 m separation). :class:`OriginCheck` compares the origin in use with
-each position pair and, when they disagree by more than the tolerance on
-:data:`CONFIRMATIONS` pairs in a row, gives the origin the pair implies.
+the distance from the EKF origin to home: every intruder was placed that far from where
+it flew, and in an audit a head-on intruder 60 m off in this way was not avoided
+(0.25 m separation). Nor is any single origin right everywhere for an autopilot whose
+local frame is a flat-earth approximation: ArduPilot scales latitude and longitude by a
+spherical earth, 0.1 to 0.2 % of the distance off the WGS-84 tangent plane used here,
+and its ``z`` is the altitude difference, ``d^2 / 2R`` off that plane (8 m at 10 km).
 
-The tolerance is :data:`TOLERANCE_M` plus :data:`TOLERANCE_FRACTION` of the
-aircraft's distance from the origin. Autopilots' local frames are flat-earth
-approximations: ArduPilot scales latitude and longitude by a spherical earth, 0.1 to
-0.2 % of the distance off the WGS-84 tangent plane used here, and its ``z`` is the
-altitude difference, which leaves the tangent plane by ``d^2 / 2R`` (8 m at 10 km).
-Pairs whose two stamps are more than :data:`MAX_PAIR_GAP_S` apart are not compared.
+So :class:`OriginCheck` compares the origin in use with each position pair. When a
+pair is placed more than :data:`REANCHOR_M` away, the origin the pairs imply becomes a
+candidate; it replaces the origin once the pairs have agreed with it (within
+:data:`CANDIDATE_TOLERANCE_M`) for :data:`CONFIRM_S` of vehicle time and at least
+:data:`CONFIRMATIONS` pairs. A few wrong GLOBAL_POSITION_INT (a glitch of one receiver
+while the estimator's local position is right) do not last that long, and one that
+moves back starts the candidate again. Near the aircraft the frame is then the
+autopilot's own to within :data:`REANCHOR_M`, wherever the origin came from and however
+far from it the aircraft flies. Pairs whose stamps are more than :data:`MAX_PAIR_GAP_S`
+apart are not compared.
 """
 
 import math
@@ -28,46 +33,60 @@ import math
 import numpy as np
 
 from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 
 __all__ = [
+    "CANDIDATE_TOLERANCE_M",
     "CONFIRMATIONS",
+    "CONFIRM_S",
     "MAX_PAIR_GAP_S",
-    "TOLERANCE_FRACTION",
-    "TOLERANCE_M",
+    "REANCHOR_M",
     "OriginCheck",
-    "tolerance_m",
 ]
 
-#: Disagreement always allowed between the origin and a position pair (m).
-TOLERANCE_M = 10.0
-#: Disagreement allowed per metre of the aircraft's distance from the origin.
-TOLERANCE_FRACTION = 0.01
-#: Pairs in a row that must disagree before the origin is replaced (one can be a glitch).
+#: A pair placed further than this (m) from where the origin in use puts it starts a candidate.
+REANCHOR_M = 3.0
+#: How closely (m) the pairs must keep agreeing with a candidate.
+CANDIDATE_TOLERANCE_M = 2.0
+#: How long (s, vehicle time) the pairs must agree with a candidate before it is taken.
+CONFIRM_S = 2.0
+#: Fewest pairs that must agree with a candidate.
 CONFIRMATIONS = 3
 #: Largest gap (s) between the stamps of GLOBAL_POSITION_INT and LOCAL_POSITION_NED.
 MAX_PAIR_GAP_S = 0.25
 
 
-def tolerance_m(local_ned_m: np.ndarray) -> float:
-    """Largest believable disagreement (m) for an aircraft at ``local_ned_m`` (m)."""
-    return TOLERANCE_M + TOLERANCE_FRACTION * float(np.linalg.norm(local_ned_m))
+def _miss_m(origin: GeodeticOrigin, lat: float, lon: float, alt: float, local: np.ndarray) -> float:
+    """How far (m) ``origin`` places the geodetic point from ``local`` (m, NED)."""
+    offset = origin.to_ned(lat, lon, alt) - local
+    return math.sqrt(float(offset @ offset))
 
 
 class OriginCheck:
-    """Counts position pairs in a row that disagree with the origin in use."""
+    """The latest position pair, and a candidate origin while the pairs disagree."""
 
     def __init__(self) -> None:
-        self._streak = 0
-        self.last_offset_m = 0.0
+        self.reset()
 
     def reset(self) -> None:
-        """Forget the streak (a new origin, or the autopilot restarted)."""
-        self._streak = 0
-        self.last_offset_m = 0.0
+        """Forget the pairs and the candidate (a new origin, or the autopilot restarted)."""
+        self._candidate: GeodeticOrigin | None = None
+        self._since_s = 0.0
+        self._pairs = 0
+        self._latest: tuple[float, float, float, np.ndarray] | None = None
+        #: How far (m) the origin in use placed the latest pair from its local position.
+        self.last_miss_m = 0.0
+
+    def agrees(self, origin: GeodeticOrigin) -> bool | None:
+        """Whether ``origin`` places the latest pair within :data:`REANCHOR_M`; None without one."""
+        if self._latest is None:
+            return None
+        return _miss_m(origin, *self._latest) <= REANCHOR_M
 
     def observe(
         self,
         origin: GeodeticOrigin,
+        t_s: float,
         lat_deg: float,
         lon_deg: float,
         alt_m: float,
@@ -76,17 +95,26 @@ class OriginCheck:
         """Compare one pair with ``origin``; the origin the pairs imply once confirmed.
 
         ``lat_deg``, ``lon_deg``, ``alt_m`` (AMSL) is GLOBAL_POSITION_INT's position and
-        ``local_ned_m`` LOCAL_POSITION_NED's at the same instant. Returns None while the
-        pairs agree with ``origin`` (or have disagreed fewer than :data:`CONFIRMATIONS`
-        times in a row); :attr:`last_offset_m` is the latest disagreement (m).
+        ``local_ned_m`` LOCAL_POSITION_NED's at the same vehicle time ``t_s`` (s).
+        Returns None while the pairs fit ``origin`` or the candidate is not confirmed.
         """
-        offset = origin.to_ned(lat_deg, lon_deg, alt_m) - local_ned_m
-        self.last_offset_m = float(math.sqrt(float(offset @ offset)))
-        if not self.last_offset_m > tolerance_m(local_ned_m):
-            self._streak = 0
+        self._latest = (lat_deg, lon_deg, alt_m, local_ned_m)
+        self.last_miss_m = _miss_m(origin, lat_deg, lon_deg, alt_m, local_ned_m)
+        if not self.last_miss_m > REANCHOR_M:  # NaN fits: the inputs were checked before
+            self._candidate = None
             return None
-        self._streak += 1
-        if self._streak < CONFIRMATIONS:
+        candidate = self._candidate
+        if candidate is None or not (
+            0.0 <= t_s - self._since_s
+            and _miss_m(candidate, lat_deg, lon_deg, alt_m, local_ned_m) <= CANDIDATE_TOLERANCE_M
+        ):
+            implied = GeodeticOrigin.placing(lat_deg, lon_deg, alt_m, local_ned_m)
+            plausible = abs(implied.alt_m) < ORIGIN_MAX_ABS_ALTITUDE_M
+            self._candidate = implied if plausible else None
+            self._since_s, self._pairs = t_s, 1
             return None
-        self._streak = 0
+        self._pairs += 1
+        if self._pairs < CONFIRMATIONS or t_s - self._since_s < CONFIRM_S:
+            return None
+        self._candidate = None
         return GeodeticOrigin.placing(lat_deg, lon_deg, alt_m, local_ned_m)
