@@ -1051,6 +1051,63 @@ def test_a_glitch_of_global_position_alone_does_not_move_the_frame(glitch):
     assert core.origin is first and statustexts(replies) == []
 
 
+def test_an_estimator_origin_reset_without_a_new_origin_message_is_followed_at_once():
+    """The local frame jumps 360 m (an EKF origin reset) and no GPS_GLOBAL_ORIGIN comes:
+    LOCAL_POSITION_NED jumped, so 0.2 s of pairs are enough (2 s let an intruder in)."""
+    core = ready_core()
+    x = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0])
+    new_origin = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([0.0, 360.0, 0.0])))
+    moved = x.copy()
+    moved[0:3] = new_origin.to_ned(*ORIGIN.to_geodetic(x[0:3]))
+    replies, moved_at = [], None
+    for t_ms in range(1020, 1601, 20):
+        for msg in state_placed_by(t_ms, new_origin, moved):
+            replies += core.handle(msg)
+        if moved_at is None and core.origin_source == "position":
+            moved_at = t_ms
+    assert moved_at is not None and moved_at <= 1020 + 300, moved_at
+    assert statustexts(replies) == ["RTA origin moved 360 m to fit position"]
+    assert core.origin.to_ned(
+        new_origin.lat_deg, new_origin.lon_deg, new_origin.alt_m
+    ) == pytest.approx(np.zeros(3), abs=0.05)
+
+
+def test_a_long_altitude_glitch_of_the_global_position_never_moves_the_frame():
+    """GLOBAL_POSITION_INT at 19 km for 5 s while the local position is right: a
+    candidate 18 km above the origin is not believable (it moved the frame, and the
+    ceiling row pitched the aircraft down at its rate limit)."""
+    core = ready_core()
+    first = core.origin
+    shifted = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([0.0, 0.0, -18_850.0])))
+    for t_ms in range(1020, 6021, 20):
+        for msg in state_placed_by(t_ms, shifted):
+            core.handle(msg)
+    assert core.origin is first
+
+
+def test_a_small_move_of_the_frame_waits_until_no_object_is_being_avoided():
+    """A flat-earth frame 8 m off: followed quietly, but not while an intruder is being
+    avoided (the move jolted the rows next to it), only once the filter lets go."""
+    core = ready_core()
+    first = core.origin
+    off = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([8.0, 0.0, 0.0])))
+    intervened = 0
+    for t_ms in range(1020, 4021, 20):
+        for msg in state_placed_by(t_ms, off):
+            core.handle(msg)
+        if t_ms % 500 == 20:  # an intruder head-on, 400 m ahead (east), every 0.5 s
+            core.handle(adsb([0.0, 400.0, -150.0], [0.0, -25.0, 0.0], ORIGIN))
+        core.handle(setpoint(t_ms))
+        intervened += core.last_answer is not None and core.last_answer.result.intervened
+    assert intervened > 100, "the intruder is avoided throughout"
+    assert core.origin is first, "no move while avoiding"
+    for t_ms in range(4040, 11041, 20):  # the intruder gone (its track times out)
+        for msg in state_placed_by(t_ms, off):
+            core.handle(msg)
+        core.handle(setpoint(t_ms))
+    assert core.origin_source == "position"
+
+
 def test_a_frame_that_stays_moved_for_2_s_is_followed():
     """An estimator whose local frame moved (its origin reset in flight) with no
     GPS_GLOBAL_ORIGIN: after 2 s the pairs give the frame."""

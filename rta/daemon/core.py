@@ -61,7 +61,7 @@ from fixedwing.mission import Mission
 from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 from mavio.ratelimit import RateLimitedLog
 from rta.daemon.frame import mission_in_frame
-from rta.daemon.origin_check import CONFIRM_S, MAX_PAIR_GAP_S, OriginCheck
+from rta.daemon.origin_check import MAX_PAIR_GAP_S, OriginCheck
 from rta.daemon.own_state import CLOCK_JUMP_S, PART_OF, OwnState
 from rta.daemon.setpoints import (
     AutopilotSetpoints,
@@ -85,9 +85,12 @@ _SETPOINT_PROBLEMS = {
     "setpoint_non_finite": "not finite",
     "setpoint_thrust_out_of_range": "thrust outside 0..1",
 }
-#: A move of the origin to fit the position this large (m) or more is reported in a STATUSTEXT
-#: (smaller ones follow a flat-earth local frame as the aircraft flies).
+#: A move of the origin to fit the position this large (m), plus :data:`_FLAT_EARTH_FRACTION`
+#: of the aircraft's distance from the origin, or more is reported in a STATUSTEXT; smaller
+#: ones follow a flat-earth local frame (ArduPilot's: 0.1-0.2 % of the distance off
+#: WGS-84) as the aircraft flies, and wait until no object is being avoided.
 _LOUD_ORIGIN_MOVE_M = 10.0
+_FLAT_EARTH_FRACTION = 0.003
 #: Largest believable distance (m) of HOME_POSITION from the autopilot's local origin.
 _MAX_HOME_OFFSET_M = 100_000.0
 _OWN_STATE_TYPES = frozenset({"ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD"})
@@ -166,6 +169,7 @@ class RTACore:
         #: "position" (GLOBAL_POSITION_INT at LOCAL_POSITION_NED); None while unknown.
         self.origin_source: str | None = None
         self._origin_check = OriginCheck()
+        self._origin_refusal_logged = False
         self.filter: SafetyFilter | None = None
         self.counters: Counter[str] = Counter()
         #: Wall time of each filter step (``filter_us_*`` gauges of the daemon's last line).
@@ -389,11 +393,18 @@ class RTACore:
             if self.origin_source == "position" and not self._origin_check.agrees(
                 GeodeticOrigin(lat, lon, alt)
             ):
-                self.count(
-                    "origin_disagrees_with_position",
-                    f"GPS_GLOBAL_ORIGIN {lat:.7f} {lon:.7f} ignored: it does not place "
-                    "GLOBAL_POSITION_INT at LOCAL_POSITION_NED, the origin they give is kept",
-                )
+                # an autopilot's flat-earth frame far from its origin: every one, every
+                # second, and by design; said once per origin
+                self.counters["origin_disagrees_with_position"] += 1
+                if not self._origin_refusal_logged:
+                    self._origin_refusal_logged = True
+                    log.info(
+                        "GPS_GLOBAL_ORIGIN %.7f %.7f ignored (and further ones until the "
+                        "origin changes): it does not place GLOBAL_POSITION_INT at "
+                        "LOCAL_POSITION_NED, the origin they give is kept",
+                        lat,
+                        lon,
+                    )
                 return
             log.warning(
                 "NED origin moved to %.7f %.7f %.1f m: map and traffic carried into the new frame",
@@ -414,6 +425,7 @@ class RTACore:
         """Put traffic and map into the frame of ``origin`` (taken from ``source``)."""
         self.origin, self.origin_source = origin, source
         self._origin_check.reset()
+        self._origin_refusal_logged = False
         self.traffic.set_origin(origin)
         self.filter = SafetyFilter.from_mission(mission_in_frame(self.mission, origin))
         log.info(
@@ -441,18 +453,21 @@ class RTACore:
         if local is None:
             return []
         corrected = self._origin_check.observe(
-            self.origin, msg.time_boot_ms / 1000.0, lat, lon, alt, local
+            self.origin, msg.time_boot_ms / 1000.0, lat, lon, alt, local, self.own.local_jump_s
         )
         if corrected is None:
             return []
         miss_m = self._origin_check.last_miss_m
-        loud = miss_m >= _LOUD_ORIGIN_MOVE_M
+        # beyond what a flat-earth local frame departs from WGS-84 at this distance: the
+        # origin was wrong (a home that is not the EKF origin, a reset), not approximate
+        loud = miss_m >= _LOUD_ORIGIN_MOVE_M + _FLAT_EARTH_FRACTION * float(np.linalg.norm(local))
+        if not loud and self._intervening:
+            return []  # a small move waits until no object is being avoided: it jolts the rows
         (log.warning if loud else log.info)(
-            "the NED origin from %s placed GLOBAL_POSITION_INT %.1f m from LOCAL_POSITION_NED "
-            "for %g s: the origin they give is used (map and traffic carried into its frame)",
+            "the NED origin from %s placed GLOBAL_POSITION_INT %.1f m from LOCAL_POSITION_NED: "
+            "the origin they give is used (map and traffic carried into its frame)",
             self.origin_source,
             miss_m,
-            CONFIRM_S,
         )
         self.counters["origin_corrected"] += 1
         self._use_origin(corrected, "position")

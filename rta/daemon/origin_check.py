@@ -22,10 +22,16 @@ candidate; it replaces the origin once the pairs have agreed with it (within
 :data:`CANDIDATE_TOLERANCE_M`) for :data:`CONFIRM_S` of vehicle time and at least
 :data:`CONFIRMATIONS` pairs. A few wrong GLOBAL_POSITION_INT (a glitch of one receiver
 while the estimator's local position is right) do not last that long, and one that
-moves back starts the candidate again. Near the aircraft the frame is then the
-autopilot's own to within :data:`REANCHOR_M`, wherever the origin came from and however
-far from it the aircraft flies. Pairs whose stamps are more than :data:`MAX_PAIR_GAP_S`
-apart are not compared.
+moves back starts the candidate again. When the candidate began within
+:data:`JUMP_WINDOW_S` after LOCAL_POSITION_NED itself jumped (the estimator moved its
+local frame: an origin reset, whose new GPS_GLOBAL_ORIGIN may come late or never),
+:data:`FAST_CONFIRM_S` is enough: a second audit's intruder passed at 20.6 m when such a
+reset waited the full 2 s. A candidate whose origin is more than
+:data:`MAX_VERTICAL_MOVE_M` above or below the one in use is never taken (a
+GLOBAL_POSITION_INT altitude of 19 km moved the frame, and the ceiling row dived).
+Near the aircraft the frame is then the autopilot's own to within :data:`REANCHOR_M`,
+wherever the origin came from and however far from it the aircraft flies. Pairs whose
+stamps are more than :data:`MAX_PAIR_GAP_S` apart are not compared.
 """
 
 import math
@@ -39,7 +45,10 @@ __all__ = [
     "CANDIDATE_TOLERANCE_M",
     "CONFIRMATIONS",
     "CONFIRM_S",
+    "FAST_CONFIRM_S",
+    "JUMP_WINDOW_S",
     "MAX_PAIR_GAP_S",
+    "MAX_VERTICAL_MOVE_M",
     "REANCHOR_M",
     "OriginCheck",
 ]
@@ -54,6 +63,12 @@ CONFIRM_S = 2.0
 CONFIRMATIONS = 3
 #: Largest gap (s) between the stamps of GLOBAL_POSITION_INT and LOCAL_POSITION_NED.
 MAX_PAIR_GAP_S = 0.25
+#: A candidate that began this soon (s) after LOCAL_POSITION_NED jumped is a frame reset.
+JUMP_WINDOW_S = 1.0
+#: How long (s) the pairs must agree with the candidate of a frame reset.
+FAST_CONFIRM_S = 0.2
+#: Largest believable vertical move (m) of the origin to fit the position.
+MAX_VERTICAL_MOVE_M = 1000.0
 
 
 def _miss_m(origin: GeodeticOrigin, lat: float, lon: float, alt: float, local: np.ndarray) -> float:
@@ -73,6 +88,7 @@ class OriginCheck:
         self._candidate: GeodeticOrigin | None = None
         self._since_s = 0.0
         self._pairs = 0
+        self._confirm_s = CONFIRM_S
         self._latest: tuple[float, float, float, np.ndarray] | None = None
         #: How far (m) the origin in use placed the latest pair from its local position.
         self.last_miss_m = 0.0
@@ -91,11 +107,13 @@ class OriginCheck:
         lon_deg: float,
         alt_m: float,
         local_ned_m: np.ndarray,
+        local_jump_s: float = -math.inf,
     ) -> GeodeticOrigin | None:
         """Compare one pair with ``origin``; the origin the pairs imply once confirmed.
 
         ``lat_deg``, ``lon_deg``, ``alt_m`` (AMSL) is GLOBAL_POSITION_INT's position and
-        ``local_ned_m`` LOCAL_POSITION_NED's at the same vehicle time ``t_s`` (s).
+        ``local_ned_m`` LOCAL_POSITION_NED's at the same vehicle time ``t_s`` (s);
+        ``local_jump_s`` is when LOCAL_POSITION_NED last jumped (vehicle time, s).
         Returns None while the pairs fit ``origin`` or the candidate is not confirmed.
         """
         self._latest = (lat_deg, lon_deg, alt_m, local_ned_m)
@@ -109,12 +127,17 @@ class OriginCheck:
             and _miss_m(candidate, lat_deg, lon_deg, alt_m, local_ned_m) <= CANDIDATE_TOLERANCE_M
         ):
             implied = GeodeticOrigin.placing(lat_deg, lon_deg, alt_m, local_ned_m)
-            plausible = abs(implied.alt_m) < ORIGIN_MAX_ABS_ALTITUDE_M
+            plausible = (
+                abs(implied.alt_m) < ORIGIN_MAX_ABS_ALTITUDE_M
+                and abs(implied.alt_m - origin.alt_m) <= MAX_VERTICAL_MOVE_M
+            )
             self._candidate = implied if plausible else None
             self._since_s, self._pairs = t_s, 1
+            reset = 0.0 <= t_s - local_jump_s <= JUMP_WINDOW_S
+            self._confirm_s = FAST_CONFIRM_S if reset else CONFIRM_S
             return None
         self._pairs += 1
-        if self._pairs < CONFIRMATIONS or t_s - self._since_s < CONFIRM_S:
+        if self._pairs < CONFIRMATIONS or t_s - self._since_s < self._confirm_s:
             return None
         self._candidate = None
         return GeodeticOrigin.placing(lat_deg, lon_deg, alt_m, local_ned_m)

@@ -58,6 +58,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.plausible import MAX_AIRSPEED_MPS
 
 __all__ = [
+    "LOCAL_JUMP_M",
+    "LOCAL_JUMP_WINDOW_S",
     "PART_OF",
     "CLOCK_JUMP_S",
     "CLOCK_JUMP_CONFIRMATIONS",
@@ -74,6 +76,10 @@ CLOCK_JUMP_S = 2.0
 CLOCK_JUMP_CONFIRMATIONS = 3
 #: Wall time without a message on the old clock before a jump is believed (s).
 CLOCK_JUMP_SILENCE_S = 0.25
+#: A LOCAL_POSITION_NED this far (m) from where the last one's velocity led has jumped.
+LOCAL_JUMP_M = 10.0
+#: Longest gap (s) between two LOCAL_POSITION_NED over which a jump is judged.
+LOCAL_JUMP_WINDOW_S = 1.0
 #: Fastest the vehicle clock is believed to run, in vehicle seconds per wall second,
 #: beyond ``ahead_tolerance_s``: a message further ahead is a jump to be confirmed. Real
 #: time is 1; the rest leaves room for a sped-up mock autopilot that lost messages.
@@ -124,6 +130,8 @@ class OwnState:
         self._position: (
             tuple[float, tuple[float, float, float], tuple[float, float, float]] | None
         ) = None
+        #: Vehicle time (s) of the last LOCAL_POSITION_NED that jumped (:meth:`_jumped`).
+        self.local_jump_s = -math.inf
         self._attitude: tuple[float, tuple[float, float, float]] | None = None
         self._airspeed: tuple[float, float] | None = None
         self._jump: tuple[float, int] | None = None
@@ -223,6 +231,8 @@ class OwnState:
             t = msg.time_boot_ms / 1000.0
             if self._position is not None and t < self._position[0]:
                 return self._reject("out_of_order")
+            if self._position is not None and self._jumped(t, position):
+                self.local_jump_s = t
             self._position = (t, position, velocity)
             return True
         if kind == "VFR_HUD":
@@ -245,6 +255,19 @@ class OwnState:
         if self._position is None or self._attitude is None or self._airspeed is None:
             return None
         return np.array(self._position[1])
+
+    def _jumped(self, t_s: float, position: tuple[float, float, float]) -> bool:
+        """The local position is :data:`LOCAL_JUMP_M` off where the last one's velocity led.
+
+        Within :data:`LOCAL_JUMP_WINDOW_S` of the last sample only: an estimator that
+        moved its local frame (a reset of its origin), not an aircraft that flew.
+        """
+        tp, (n, e, d), (vn, ve, vd) = self._position
+        dt = t_s - tp
+        if not 0.0 <= dt <= LOCAL_JUMP_WINDOW_S:
+            return False
+        miss = (position[0] - n - vn * dt, position[1] - e - ve * dt, position[2] - d - vd * dt)
+        return math.hypot(*miss) > LOCAL_JUMP_M
 
     def position_at(self, t_s: float, max_gap_s: float) -> np.ndarray | None:
         """LOCAL_POSITION_NED's position (m) carried to vehicle time ``t_s`` along its velocity.
