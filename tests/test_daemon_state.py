@@ -1051,9 +1051,11 @@ def test_a_glitch_of_global_position_alone_does_not_move_the_frame(glitch):
     assert core.origin is first and statustexts(replies) == []
 
 
-def test_an_estimator_origin_reset_without_a_new_origin_message_is_followed_at_once():
+@pytest.mark.parametrize("gpi_lag_ms", [0, 100])
+def test_an_estimator_origin_reset_without_a_new_origin_message_is_followed_at_once(gpi_lag_ms):
     """The local frame jumps 360 m (an EKF origin reset) and no GPS_GLOBAL_ORIGIN comes:
-    LOCAL_POSITION_NED jumped, so 0.2 s of pairs are enough (2 s let an intruder in)."""
+    LOCAL_POSITION_NED jumped, so 0.2 s of pairs are enough (2 s let an intruder in);
+    also when GLOBAL_POSITION_INT is stamped 100 ms before the local position."""
     core = ready_core()
     x = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0])
     new_origin = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([0.0, 360.0, 0.0])))
@@ -1061,7 +1063,11 @@ def test_an_estimator_origin_reset_without_a_new_origin_message_is_followed_at_o
     moved[0:3] = new_origin.to_ned(*ORIGIN.to_geodetic(x[0:3]))
     replies, moved_at = [], None
     for t_ms in range(1020, 1601, 20):
-        for msg in state_placed_by(t_ms, new_origin, moved):
+        attitude, local, _, vfr = state_placed_by(t_ms, new_origin, moved)
+        earlier = moved.copy()  # where the aircraft was when GLOBAL_POSITION_INT was taken
+        earlier[1] -= 25.0 * gpi_lag_ms / 1000.0
+        global_position = state_placed_by(t_ms - gpi_lag_ms, new_origin, earlier)[2]
+        for msg in (attitude, local, global_position, vfr):
             replies += core.handle(msg)
         if moved_at is None and core.origin_source == "position":
             moved_at = t_ms
@@ -1085,27 +1091,23 @@ def test_a_long_altitude_glitch_of_the_global_position_never_moves_the_frame():
     assert core.origin is first
 
 
-def test_a_small_move_of_the_frame_waits_until_no_object_is_being_avoided():
-    """A flat-earth frame 8 m off: followed quietly, but not while an intruder is being
-    avoided (the move jolted the rows next to it), only once the filter lets go."""
+def test_a_small_move_of_the_frame_is_followed_while_an_intruder_is_avoided():
+    """A flat-earth frame 8 m off is followed after 2 s, quietly, even while the filter
+    avoids an intruder: a version that held such moves until the filter let go kept a
+    30 m error through a whole encounter (12 km out), and the intruder came to 13 m."""
     core = ready_core()
-    first = core.origin
     off = GeodeticOrigin(*ORIGIN.to_geodetic(np.array([8.0, 0.0, 0.0])))
-    intervened = 0
-    for t_ms in range(1020, 4021, 20):
+    intervened, replies = 0, []
+    for t_ms in range(1020, 3521, 20):
         for msg in state_placed_by(t_ms, off):
-            core.handle(msg)
+            replies += core.handle(msg)
         if t_ms % 500 == 20:  # an intruder head-on, 400 m ahead (east), every 0.5 s
             core.handle(adsb([0.0, 400.0, -150.0], [0.0, -25.0, 0.0], ORIGIN))
         core.handle(setpoint(t_ms))
         intervened += core.last_answer is not None and core.last_answer.result.intervened
     assert intervened > 100, "the intruder is avoided throughout"
-    assert core.origin is first, "no move while avoiding"
-    for t_ms in range(4040, 11041, 20):  # the intruder gone (its track times out)
-        for msg in state_placed_by(t_ms, off):
-            core.handle(msg)
-        core.handle(setpoint(t_ms))
     assert core.origin_source == "position"
+    assert statustexts(replies) == [] or all("origin" not in t for t in statustexts(replies))
 
 
 def test_a_frame_that_stays_moved_for_2_s_is_followed():

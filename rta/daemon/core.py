@@ -88,7 +88,9 @@ _SETPOINT_PROBLEMS = {
 #: A move of the origin to fit the position this large (m), plus :data:`_FLAT_EARTH_FRACTION`
 #: of the aircraft's distance from the origin, or more is reported in a STATUSTEXT; smaller
 #: ones follow a flat-earth local frame (ArduPilot's: 0.1-0.2 % of the distance off
-#: WGS-84) as the aircraft flies, and wait until no object is being avoided.
+#: WGS-84) as the aircraft flies, and are only logged. Both are applied at once: holding
+#: the small ones while the filter intervened kept a 30 m error (12 km out) through an
+#: encounter, and the intruder came to 13 m.
 _LOUD_ORIGIN_MOVE_M = 10.0
 _FLAT_EARTH_FRACTION = 0.003
 #: Largest believable distance (m) of HOME_POSITION from the autopilot's local origin.
@@ -461,8 +463,6 @@ class RTACore:
         # beyond what a flat-earth local frame departs from WGS-84 at this distance: the
         # origin was wrong (a home that is not the EKF origin, a reset), not approximate
         loud = miss_m >= _LOUD_ORIGIN_MOVE_M + _FLAT_EARTH_FRACTION * float(np.linalg.norm(local))
-        if not loud and self._intervening:
-            return []  # a small move waits until no object is being avoided: it jolts the rows
         (log.warning if loud else log.info)(
             "the NED origin from %s placed GLOBAL_POSITION_INT %.1f m from LOCAL_POSITION_NED: "
             "the origin they give is used (map and traffic carried into its frame)",

@@ -133,7 +133,9 @@ class OriginCheck:
             )
             self._candidate = implied if plausible else None
             self._since_s, self._pairs = t_s, 1
-            reset = 0.0 <= t_s - local_jump_s <= JUMP_WINDOW_S
+            # the first pair off may carry a GLOBAL_POSITION_INT stamped a little before
+            # the jumped LOCAL_POSITION_NED it is paired with
+            reset = -MAX_PAIR_GAP_S <= t_s - local_jump_s <= JUMP_WINDOW_S
             self._confirm_s = FAST_CONFIRM_S if reset else CONFIRM_S
             return None
         self._pairs += 1
