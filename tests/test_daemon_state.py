@@ -1107,7 +1107,7 @@ def test_a_small_move_of_the_frame_is_followed_while_an_intruder_is_avoided():
         intervened += core.last_answer is not None and core.last_answer.result.intervened
     assert intervened > 100, "the intruder is avoided throughout"
     assert core.origin_source == "position"
-    assert statustexts(replies) == [] or all("origin" not in t for t in statustexts(replies))
+    assert not any("origin" in text for text in statustexts(replies)), "a quiet move"
 
 
 def test_a_frame_that_stays_moved_for_2_s_is_followed():
