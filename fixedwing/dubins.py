@@ -93,17 +93,17 @@ def coordinated_yaw_rate(x: StateLike) -> float:
 def drift(x: StateLike) -> np.ndarray:
     """Drift vector field ``f(x)``, shape (7,), units of the state per second."""
     phi, theta, psi, V = x[3], x[4], x[5], x[6]
-    sf, cf = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
-    k = GRAVITY_MPS2 / _speed_for_division(V)
+    (roll_rate, pitch_rate), _ = attitude_rate_rows(x)
+    yaw_rate = GRAVITY_MPS2 / _speed_for_division(V) * math.sin(phi) * math.cos(phi)
     return np.array(
         [
             V * ct * math.cos(psi),
             V * ct * math.sin(psi),
             -V * st,
-            k * sf * cf * st,
-            -k * sf * sf * ct,
-            k * sf * cf,
+            roll_rate,
+            pitch_rate,
+            yaw_rate,
             0.0,
         ]
     )
@@ -111,14 +111,11 @@ def drift(x: StateLike) -> np.ndarray:
 
 def input_matrix(x: StateLike) -> np.ndarray:
     """Input matrix ``g(x)``, shape (7, 3), columns for ``A_T``, ``P``, ``Q``."""
-    phi, theta = x[3], x[4]
-    sf, cf = math.sin(phi), math.cos(phi)
-    ct = _cos_pitch_for_division(theta)
+    _, (roll_row, pitch_row) = attitude_rate_rows(x)
     g = np.zeros((7, 3))
-    g[3, 1] = 1.0
-    g[3, 2] = sf * math.sin(theta) / ct
-    g[4, 2] = cf
-    g[5, 2] = sf / ct
+    g[3] = roll_row
+    g[4] = pitch_row
+    g[5, 2] = math.sin(x[3]) / _cos_pitch_for_division(x[4])
     g[6, 0] = 1.0
     return g
 
@@ -135,7 +132,7 @@ def attitude_rate_rows(
     sf, cf = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
     k = GRAVITY_MPS2 / _speed_for_division(x[6])
-    ct_div = ct if abs(ct) >= MIN_COS_PITCH else math.copysign(MIN_COS_PITCH, ct)
+    ct_div = _cos_pitch_for_division(theta)
     return (k * sf * cf * st, -k * sf * sf * ct), ((0.0, 1.0, sf * st / ct_div), (0.0, 0.0, cf))
 
 

@@ -145,10 +145,14 @@ def test_the_integrator_flies_the_model_the_barriers_use():
 
 
 def test_attitude_rate_rows_are_those_of_the_model():
-    """The envelope's scalar rows of f and g (bank and pitch rates) are the model's own."""
+    """The envelope's scalar rows of f and g (bank and pitch rates) against the
+    integrator's own derivative, which writes the model out separately (drift() and
+    input_matrix() are built from these rows, so they could not tell)."""
+    rng = np.random.default_rng(11)
     for x in np.vstack([STATES, random_states(50, seed=11) * [1, 1, 1, 1, 1.3, 1, 0.01]]):
+        u = rng.uniform([-10, -1.5, -0.5], [10, 1.5, 0.5])
         (f_phi, f_theta), (g_phi, g_theta) = dubins.attitude_rate_rows(x.tolist())
-        np.testing.assert_allclose([f_phi, f_theta], dubins.drift(x)[3:5], rtol=1e-15, atol=0)
+        rates = [f_phi + float(np.dot(g_phi, u)), f_theta + float(np.dot(g_theta, u))]
         np.testing.assert_allclose(
-            [g_phi, g_theta], dubins.input_matrix(x)[3:5], rtol=1e-15, atol=0
+            rates, dubins.state_derivative(x, u)[3:5], rtol=1e-12, atol=1e-12
         )

@@ -262,25 +262,25 @@ class OwnState:
         Within :data:`LOCAL_JUMP_WINDOW_S` of the last sample only: an estimator that
         moved its local frame (a reset of its origin), not an aircraft that flew.
         """
+        if not 0.0 <= t_s - self._position[0] <= LOCAL_JUMP_WINDOW_S:
+            return False
+        led = self._carried(t_s)
+        return math.dist(position, led) > LOCAL_JUMP_M
+
+    def _carried(self, t_s: float) -> tuple[float, float, float]:
+        """The held LOCAL_POSITION_NED position (m) carried to ``t_s`` along its velocity."""
         tp, (n, e, d), (vn, ve, vd) = self._position
         dt = t_s - tp
-        if not 0.0 <= dt <= LOCAL_JUMP_WINDOW_S:
-            return False
-        miss = (position[0] - n - vn * dt, position[1] - e - ve * dt, position[2] - d - vd * dt)
-        return math.hypot(*miss) > LOCAL_JUMP_M
+        return (n + vn * dt, e + ve * dt, d + vd * dt)
 
     def position_at(self, t_s: float, max_gap_s: float) -> np.ndarray | None:
         """LOCAL_POSITION_NED's position (m) carried to vehicle time ``t_s`` along its velocity.
 
         None without a position, or when its stamp is more than ``max_gap_s`` from ``t_s``.
         """
-        if self._position is None:
+        if self._position is None or not abs(t_s - self._position[0]) <= max_gap_s:
             return None
-        tp, (n, e, d), (vn, ve, vd) = self._position
-        dt = t_s - tp
-        if not abs(dt) <= max_gap_s:
-            return None
-        return np.array((n + vn * dt, e + ve * dt, d + vd * dt))
+        return np.array(self._carried(t_s))
 
     def sample(self, t_s: float) -> StateSample | None:
         """The state for a setpoint at vehicle time ``t_s``, or None if a part is missing.
@@ -290,13 +290,8 @@ class OwnState:
         """
         if self._position is None or self._attitude is None or self._airspeed is None:
             return None
-        (tp, (n, e, d), (vn, ve, vd)), (ta, angles), (tv, airspeed) = (
-            self._position,
-            self._attitude,
-            self._airspeed,
-        )
-        dt = t_s - tp
-        x = np.array((n + vn * dt, e + ve * dt, d + vd * dt, *angles, airspeed))
+        tp, (ta, angles), (tv, airspeed) = self._position[0], self._attitude, self._airspeed
+        x = np.array((*self._carried(t_s), *angles, airspeed))
         oldest_s, oldest = min((tp, "LOCAL_POSITION_NED"), (ta, "ATTITUDE"), (tv, "VFR_HUD"))
         return StateSample(x=x, age_s=t_s - oldest_s, oldest=oldest)
 
