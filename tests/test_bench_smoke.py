@@ -109,11 +109,11 @@ def test_filter_steps_report_each_case(measured):
 def test_solvers_skip_optional_ones_cleanly(bench, measured):
     data = measured["solvers"]
     assert data["skipped"] == sorted(bench.solvers.OPTIONAL)
-    assert data["solvers"] == ["closed_form", "piqp_dense", "piqp_raw"]
+    assert data["solvers"] == ["closed_form", "piqp", "piqp_dense"]
     assert set(data["problems"]) == {"single", "K1", "K5", "K20"}
     single = data["problems"]["single"]
-    assert set(single) == {"closed_form", "piqp_dense", "piqp_raw"}
-    assert single["piqp_dense"]["ratio_to_piqp"] == 1.0
+    assert set(single) == {"closed_form", "piqp", "piqp_dense"}
+    assert single["piqp"]["ratio_to_piqp"] == 1.0
     assert single["closed_form"]["max_abs_du"] < 1e-3  # the closed form applies to it
     for key, info in data["problem_info"].items():
         assert info["rows"] >= 1, key

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rta.barriers.base import BarrierRow, RowBlock
-from rta.filter.piqp_backend import PiqpDense
+from rta.filter.piqp_backend import SPARSE_FROM_ROWS, PiqpSolver
 from rta.filter.qp import build_qp, closed_form, fill_qp, row_residuals
 from rta.filter.solve import solve_cbf_qp
 
@@ -53,7 +53,7 @@ def kkt_residual(rows, u, u_des, weights, tol=1e-6):
 @pytest.mark.parametrize("weights", [np.ones(3), np.array([0.5, 2.0, 4.0])], ids=["W=I", "W"])
 def test_one_barrier_matches_the_seed_closed_form(weights):
     rng = np.random.default_rng(1)
-    solver = PiqpDense()
+    solver = PiqpSolver()
     checked = 0
     for _ in range(300):
         u_des = rng.uniform(U_MIN, U_MAX) * 0.3
@@ -79,7 +79,7 @@ def test_closed_form_keeps_a_command_that_already_satisfies_the_row():
     u_des = np.array([0.1, 0.2, 0.3])
     np.testing.assert_array_equal(closed_form(row, u_des, np.ones(3), GAMMA), u_des)
     step = solve_cbf_qp(
-        PiqpDense(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+        PiqpSolver(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     assert step.status == "pass"
     np.testing.assert_array_equal(step.u, u_des)
@@ -88,7 +88,7 @@ def test_closed_form_keeps_a_command_that_already_satisfies_the_row():
 @pytest.mark.parametrize("m", [1, 2, 3, 5, 9, 20])
 def test_several_barriers_and_bounds_satisfy_kkt(m):
     rng = np.random.default_rng(100 + m)
-    solver = PiqpDense()
+    solver = PiqpSolver()
     weights = np.array([1.0, 2.0, 0.5])
     solved = 0
     for _ in range(60):
@@ -122,7 +122,7 @@ def test_infeasible_rows_give_a_bounded_command_and_a_flag():
         BarrierRow("down", 0.0, -20.0, np.array([-1.0, 0.0, 0.0])),
     ]
     step = solve_cbf_qp(
-        PiqpDense(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+        PiqpSolver(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     assert step.infeasible
     assert np.all(np.isfinite(step.u))
@@ -134,7 +134,7 @@ def test_infeasible_row_is_relaxed_minimally_against_the_box():
     """A_T >= 15 cannot hold with A_T <= 10: the command saturates at the bound."""
     rows = [BarrierRow("push", 0.0, -15.0, np.array([1.0, 0.0, 0.0]))]
     step = solve_cbf_qp(
-        PiqpDense(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+        PiqpSolver(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     assert step.infeasible
     assert step.u[0] == pytest.approx(U_MAX[0], abs=1e-5)
@@ -147,7 +147,7 @@ def test_higher_priority_rows_are_relaxed_less():
         BarrierRow("envelope", 0.0, -5.0, np.array([-1.0, 0.0, 0.0]), priority=1e3),
     ]
     step = solve_cbf_qp(
-        PiqpDense(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+        PiqpSolver(), RowBlock.from_rows(rows), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     assert step.infeasible
     assert step.slack[1] < 1e-2 * step.slack[0]
@@ -172,7 +172,7 @@ def test_hostile_numbers_never_leave_the_box(bad):
     )
     u_des = bad.get("u_des", np.zeros(3))
     step = solve_cbf_qp(
-        PiqpDense(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+        PiqpSolver(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     assert np.all(np.isfinite(step.u))
     assert np.all(step.u >= U_MIN) and np.all(step.u <= U_MAX)
@@ -192,17 +192,17 @@ def test_a_class_k_gain_per_row_is_each_rows_own():
     )  # fmt: skip
     u_des = np.array([-5.0, 0.0, 0.0])
     args = (U_MIN, U_MAX, np.ones(3), RHO)
-    step = solve_cbf_qp(PiqpDense(), rows, u_des, *args, np.array([4.0, 1.0]))
+    step = solve_cbf_qp(PiqpSolver(), rows, u_des, *args, np.array([4.0, 1.0]))
     assert step.u[0] == pytest.approx(-2.0, abs=1e-4)
     assert step.binding.tolist() == [False, True]
-    same = solve_cbf_qp(PiqpDense(), rows, u_des, *args, np.array([3.0, 3.0]))
-    scalar = solve_cbf_qp(PiqpDense(), rows, u_des, *args, 3.0)
+    same = solve_cbf_qp(PiqpSolver(), rows, u_des, *args, np.array([3.0, 3.0]))
+    scalar = solve_cbf_qp(PiqpSolver(), rows, u_des, *args, 3.0)
     np.testing.assert_allclose(same.u, scalar.u, atol=1e-9)
     assert same.u[0] == pytest.approx(-3.0, abs=1e-4)
     broken = RowBlock.from_rows(
         [BarrierRow("nan", float("nan"), 0.0, np.array([1.0, 0, 0])), rows[1]]
     )
-    step = solve_cbf_qp(PiqpDense(), broken, u_des, *args, np.array([100.0, 1.0]))
+    step = solve_cbf_qp(PiqpSolver(), broken, u_des, *args, np.array([100.0, 1.0]))
     assert step.status == "fallback" and step.u[0] == pytest.approx(-2.0, abs=1e-3)
 
 
@@ -210,14 +210,14 @@ def test_a_non_finite_desired_input_counts_as_an_intervention_even_when_the_rows
     row = BarrierRow("far", 1e3, 0.0, np.array([1.0, 0.0, 0.0]))
     u_des = np.array([np.nan, 0.0, 0.0])
     step = solve_cbf_qp(
-        PiqpDense(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
+        PiqpSolver(), RowBlock.from_rows([row]), u_des, U_MIN, U_MAX, np.ones(3), RHO, GAMMA
     )
     assert step.status == "pass" and np.all(step.u == 0.0)
     assert step.intervened
 
 
 def test_solver_result_is_copied_not_a_live_view():
-    solver = PiqpDense()
+    solver = PiqpSolver()
     row = BarrierRow("a", 0.0, -1.0, np.array([1.0, 0.0, 0.0]))
     first = solve_cbf_qp(
         solver, RowBlock.from_rows([row]), np.zeros(3), U_MIN, U_MAX, np.ones(3), RHO, GAMMA
@@ -252,7 +252,7 @@ def expected_qp(rows: RowBlock, u_des, u_min, u_max, weights) -> dict[str, np.nd
 def test_a_refilled_workspace_holds_only_the_new_problem():
     """Every step-dependent part of a reused workspace is overwritten, nothing carries over."""
     rng = np.random.default_rng(7)
-    solver = PiqpDense()
+    solver = PiqpSolver()
     for trial in range(20):
         m = 1 + trial % 3  # the same sizes come back with other rows, box and weights
         rows = RowBlock.from_rows(
@@ -278,3 +278,81 @@ def test_a_refilled_workspace_holds_only_the_new_problem():
         for name, array in expected_qp(rows, u_des, u_min, u_max, weights).items():
             np.testing.assert_allclose(getattr(reused, name), array, rtol=1e-12, err_msg=name)
             np.testing.assert_array_equal(getattr(fresh, name), getattr(reused, name), name)
+
+
+def fresh_dense_solution(problem) -> np.ndarray:
+    """The QP solved by a new ``piqp.DenseSolver`` with every matrix given (the reference)."""
+    import piqp
+
+    solver = piqp.DenseSolver()
+    solver.settings.preconditioner_iter = 0
+    solver.setup(
+        np.asfortranarray(problem.H),
+        problem.c,
+        None,
+        None,
+        np.asfortranarray(problem.G),
+        problem.lower,
+        np.full(problem.num_rows, np.inf),
+        problem.z_min,
+        problem.z_max,
+    )
+    assert solver.solve() == piqp.PIQP_SOLVED
+    return np.array(solver.result.x)
+
+
+def test_every_size_and_every_update_solves_as_a_fresh_dense_solver():
+    """Reused solvers, dense for one row and sparse for more, give a fresh solver's answer.
+
+    The same sizes come back with other rows (zeros where there were none, as the
+    envelope rows have, and back), priorities, weights and boxes, so each of the
+    sparse pattern's refill, the Hessian update and the box update is exercised; an
+    update that kept anything of the previous problem would show here.
+    """
+    rng = np.random.default_rng(11)
+    solver = PiqpSolver()
+    sizes = [1, 2, 5, 20, 2, 5, 1, 20, 40, 5, 2, 40] * 3
+    for trial, m in enumerate(sizes):
+        Lg = rng.normal(size=(m, 3)) * rng.choice([1e-2, 1.0, 1e3], size=(m, 1))
+        Lg[rng.random(size=(m, 3)) < 0.3] = 0.0  # entries of the pattern that are 0 this time
+        Lg[np.all(Lg == 0.0, axis=1), 1] = 1.0
+        b = rng.normal(size=m) * np.linalg.norm(Lg, axis=1) * 2.0
+        priority = rng.choice([1.0, 1000.0], size=m) if trial % 4 == 0 else np.ones(m)
+        weights = rng.uniform(0.5, 2.0, size=3) if trial % 5 == 0 else np.ones(3)
+        shrink = rng.uniform(0.5, 1.0) if trial % 3 == 0 else 1.0
+        u_des = rng.uniform(U_MIN, U_MAX)
+        problem = solver.workspace(m)
+        fill_qp(problem, Lg, b, priority, u_des, U_MIN * shrink, U_MAX * shrink, weights, RHO)
+        solution = solver.solve(problem)
+        assert solution.solved, (trial, m, solution.status)
+        np.testing.assert_allclose(
+            solution.z, fresh_dense_solution(problem), rtol=1e-6, atol=1e-7, err_msg=f"{trial}"
+        )
+
+
+def test_one_row_goes_to_the_dense_solver_and_more_rows_to_the_sparse_one():
+    """The interface split the module documents: the one-row QP is dense, larger ones sparse."""
+    import piqp
+
+    solver = PiqpSolver()
+    kinds = {}
+    for m in (1, SPARSE_FROM_ROWS, 30):
+        problem = solver.workspace(m)
+        fill_qp(
+            problem,
+            np.ones((m, 3)),
+            np.ones(m),
+            np.ones(m),
+            np.zeros(3),
+            U_MIN,
+            U_MAX,
+            np.ones(3),
+            RHO,
+        )
+        assert solver.solve(problem).solved
+        kinds[m] = type(solver._sized(m).solver)
+    assert kinds == {
+        1: piqp.DenseSolver,
+        SPARSE_FROM_ROWS: piqp.SparseSolver,
+        30: piqp.SparseSolver,
+    }

@@ -17,7 +17,7 @@ import numpy as np
 
 from rta.barriers.base import AircraftKinematics, RowBlock
 from rta.barriers.envelope import FlightEnvelope, kinematic_envelope_rows
-from rta.filter.piqp_backend import PiqpDense
+from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.solve import StackedGains, StepSolution, solve_cbf_qp
 
 __all__ = ["SafeYawRate"]
@@ -56,7 +56,7 @@ class SafeYawRate:
         self.weights = weights
         self.slack_weight = slack_weight
         self._gammas = StackedGains(gamma, max_obstacle_rows, envelope.kinematic_row_gammas(gamma))
-        self._solver = PiqpDense()
+        self._solver = PiqpSolver()
 
     def solve(
         self, aircraft: AircraftKinematics, kinematic_rows: RowBlock, w_des: np.ndarray

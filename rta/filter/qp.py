@@ -119,7 +119,7 @@ def empty_qp(m: int) -> QPProblem:
     can keep one problem per size and refill it every step instead of allocating.
     """
     n = 3 + m
-    G = np.zeros((m, n), order="F")  # PIQP's dense interface takes Fortran order
+    G = np.zeros((m, n), order="F")  # as PIQP's dense interface takes it
     G[:, 3:].flat[:: m + 1] = 1.0
     z_max = np.empty(n)
     z_max[3:] = np.inf

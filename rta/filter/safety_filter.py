@@ -30,7 +30,7 @@ from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_r
 from rta.barriers.relative import ObjectSet, ObjectState
 from rta.filter.kinematic import SafeYawRate
 from rta.filter.nearby import TrafficSnapshot, select_nearby
-from rta.filter.piqp_backend import PiqpDense
+from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.policy import FilterPolicy, policy_for
 from rta.filter.qp import clip_to_box
 from rta.filter.solve import StackedGains, solve_cbf_qp
@@ -196,7 +196,7 @@ class SafetyFilter:
 
     def __init__(self, settings: FilterSettings) -> None:
         self.settings = settings
-        self._solver = PiqpDense()
+        self._solver = PiqpSolver()
         s = settings
         self._kinematic = SafeYawRate(
             accel_mps2=(float(s.u_min[0]), float(s.u_max[0])),

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rta.barriers.base import RowBlock
-from rta.filter.piqp_backend import PiqpDense
+from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.qp import QPProblem, clip_to_box, fill_qp
 from rta.filter.solution import check_solution
 
@@ -92,7 +92,7 @@ class StepSolution(NamedTuple):
 
 
 def solve_cbf_qp(
-    solver: PiqpDense,
+    solver: PiqpSolver,
     block: RowBlock,
     u_des: np.ndarray,
     u_min: np.ndarray,
@@ -132,7 +132,7 @@ def solve_cbf_qp(
 
 
 def _solve_finite(
-    solver: PiqpDense,
+    solver: PiqpSolver,
     block: RowBlock,
     u_clipped: np.ndarray,
     u_min: np.ndarray,

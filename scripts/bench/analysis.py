@@ -11,6 +11,8 @@ estimate. The estimates are stated with their arithmetic; none is a promise.
 import re
 from collections.abc import Callable
 
+from rta.filter.piqp_backend import SPARSE_FROM_ROWS
+
 __all__ = ["TARGETS", "targets", "findings", "part"]
 
 #: Issue 4's targets: key, text.
@@ -92,7 +94,7 @@ def targets(doc: dict) -> list[dict]:
             p: row["cvxpy"]["ratio_to_piqp"] for p, row in s["problems"].items() if "cvxpy" in row
         }
         cold = {
-            p: row["cvxpy"]["cold_median_us"] / row["piqp_dense"]["cold_median_us"]
+            p: row["cvxpy"]["cold_median_us"] / row["piqp"]["cold_median_us"]
             for p, row in s["problems"].items()
             if "cvxpy" in row and row["cvxpy"].get("cold_median_us")
         }
@@ -252,7 +254,7 @@ def _filter_findings(doc: dict) -> list[dict]:
     items: list[dict] = []
     for tag in ("K1", "K20"):
         glue_total = part(parts, f"solve_cbf_qp: pass test, build, solve, check ({tag})")
-        piqp = _tagged(parts, "PiqpDense.solve", tag)
+        piqp = _tagged(parts, "PiqpSolver.solve", tag)
         check = part(parts, f"check_solution ({tag})")
         if glue_total is not None and piqp is not None:
             glue = glue_total - piqp
@@ -274,18 +276,18 @@ def _filter_findings(doc: dict) -> list[dict]:
             )
         if s is not None and tag in s["problems"]:
             row = s["problems"][tag]
-            dense = row["piqp_dense"]["median_us"]
-            raw = row.get("piqp_raw", {}).get("median_us")
+            used = row["piqp"]["median_us"]
+            dense = row.get("piqp_dense", {}).get("median_us")
             rows_n = s["problem_info"][tag]["rows"]
-            if raw is not None:
+            if dense is not None and rows_n < SPARSE_FROM_ROWS:
                 _fix(
                     items,
                     f"PIQP adapter ({tag})",
-                    dense - raw,
+                    used - dense,
                     f"filter step, {tag}",
-                    f"On the step's own {rows_n}-row QP, `PiqpDense.solve` takes {dense:.0f} µs "
+                    f"On the step's own {rows_n}-row QP, `PiqpSolver.solve` takes {used:.0f} µs "
                     f"and a bare `piqp.DenseSolver`, set up once and updated with every matrix, "
-                    f"{raw:.0f} µs: the adapter's change checks and the copy of the result.",
+                    f"{dense:.0f} µs: the adapter's change checks and the copy of the result.",
                     "Little is left here: one solver per exact size, set up once, updated with "
                     "what changed.",
                 )
@@ -294,9 +296,9 @@ def _filter_findings(doc: dict) -> list[dict]:
                 _fix(
                     items,
                     f"quadprog instead of PIQP ({tag}; needs a DESIGN.md change)",
-                    dense - qp,
+                    used - qp,
                     f"filter step, {tag}",
-                    f"quadprog solves the same QP in {qp:.0f} µs vs {dense:.0f} µs (largest "
+                    f"quadprog solves the same QP in {qp:.0f} µs vs {used:.0f} µs (largest "
                     f"difference in u {row['quadprog']['max_abs_du']:.1e}).",
                     "DESIGN.md section 5 prescribes PIQP, so this is only for the record: a "
                     "dense active-set solver wins on QPs this small.",

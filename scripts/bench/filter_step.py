@@ -21,7 +21,7 @@ from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.envelope import ENVELOPE_ROW_NAMES, envelope_rows
 from rta.filter.nearby import select_nearby
-from rta.filter.piqp_backend import PiqpDense
+from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.qp import build_qp
 from rta.filter.safety_filter import FilterResult, SafetyFilter
 from rta.filter.solution import check_solution
@@ -227,7 +227,7 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
         factories[f"solve_cbf_qp: pass test, build, solve, check ({tag})"] = (
             lambda rows=rows, gammas=gammas: _bind(
                 solve_cbf_qp,
-                PiqpDense(),
+                PiqpSolver(),
                 rows,
                 U_DES,
                 s.u_min,
@@ -247,9 +247,9 @@ def measure_components(samples: int, warmup: int, total: int = 1000) -> dict:
             tag,
         )
         if problem is not None:
-            z = PiqpDense().solve(problem).z
-            factories[f"PiqpDense.solve, the step's {problem.num_rows}-row QP ({tag})"] = (
-                lambda problem=problem: _bind(PiqpDense().solve, problem),
+            z = PiqpSolver().solve(problem).z
+            factories[f"PiqpSolver.solve, the step's {problem.num_rows}-row QP ({tag})"] = (
+                lambda problem=problem: _bind(PiqpSolver().solve, problem),
                 0,
                 tag,
             )

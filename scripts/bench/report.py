@@ -73,7 +73,7 @@ def headline(doc: dict) -> dict[str, float]:
     s = _data(doc, "solvers")
     if s:
         for p, row in s["problems"].items():
-            for solver in ("piqp_dense", "quadprog", "cvxpy"):
+            for solver in ("piqp", "quadprog", "cvxpy"):
                 if solver in row:
                     out[f"solver {p} {solver} median_us"] = row[solver]["median_us"]
             if "cvxpy" in row:

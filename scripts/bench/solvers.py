@@ -31,7 +31,7 @@ from bench.scenario import STATE, U_DES, YAW_RATE_DES, bench_mission, mild_threa
 from bench.stats import ratio, round_robin, summarize
 from rta.barriers.base import RowBlock
 from rta.filter.nearby import TrafficSnapshot
-from rta.filter.piqp_backend import PiqpDense
+from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.qp import QPProblem, build_qp, closed_form, row_residuals
 from rta.filter.safety_filter import SafetyFilter
 
@@ -44,10 +44,12 @@ BLOCK = 25
 #: What one timed call of each solver contains.
 SOLVER_NOTES = {
     "closed_form": "seed paper eq. CBF-QP, one row, no bounds (the floor)",
-    "piqp_dense": "PiqpDense.solve as the filter uses it: the solver of this exact size, "
-    "set up once, updated with what changed (c, G, h_l), solve, copy x",
-    "piqp_raw": "piqp.DenseSolver set up once on the unpadded problem; update(P, c, G, h_l, "
-    "x_l, x_u) + solve (what the adapter costs on top)",
+    "piqp": "PiqpSolver.solve as the filter uses it: the solver of this exact size (dense "
+    "for one row, sparse for more), set up once, updated with what changed (c, G, h_l), "
+    "solve, copy x",
+    "piqp_dense": "piqp.DenseSolver (DESIGN.md's interface) set up once; update(P, c, G, h_l, "
+    "x_l, x_u) + solve: for one row what the adapter costs on top, for more rows what "
+    "the sparse solver gains",
     "quadprog": "stack G and the box into C, quadprog.solve_qp (dense Goldfarb-Idnani)",
     "osqp": "set up once; update(q, l, u) + solve, warm start off, eps 1e-6, polish",
     "clarabel": "sparse matrices built once; DefaultSolver(...) + solve each call",
@@ -115,11 +117,11 @@ def _available(module: str) -> bool:
 
 
 def _piqp(problem: QPProblem) -> Callable[[], np.ndarray]:
-    solver = PiqpDense()
+    solver = PiqpSolver()
     return lambda: solver.solve(problem).z
 
 
-def _piqp_raw(problem: QPProblem) -> Callable[[], np.ndarray]:
+def _piqp_dense(problem: QPProblem) -> Callable[[], np.ndarray]:
     import piqp
 
     H, G = np.asfortranarray(problem.H), np.asfortranarray(problem.G)
@@ -245,8 +247,8 @@ def _cvxpy(problem: QPProblem) -> Callable[[], np.ndarray]:
 
 
 _FACTORIES: dict[str, Callable[[QPProblem], Callable[[], np.ndarray]]] = {
-    "piqp_dense": _piqp,
-    "piqp_raw": _piqp_raw,
+    "piqp": _piqp,
+    "piqp_dense": _piqp_dense,
     "quadprog": _quadprog,
     "osqp": _osqp,
     "clarabel": _clarabel,
@@ -298,7 +300,7 @@ def measure_solvers(samples: int, warmup: int, skip: frozenset[str] = frozenset(
     table: dict[str, dict] = {}
     for key, ns in times.items():
         pname, solver = key.split("|")
-        reference = solutions[f"{pname}|piqp_dense"]
+        reference = solutions[f"{pname}|piqp"]
         z = solutions[key]
         du = float(np.max(np.abs(z[:3] - reference[:3]))) if z.size >= 3 else math.nan
         dz = float(np.max(np.abs(z - reference))) if z.shape == reference.shape else None
@@ -309,7 +311,7 @@ def measure_solvers(samples: int, warmup: int, skip: frozenset[str] = frozenset(
             "max_abs_dz": dz,
         }
     for row in table.values():
-        base = row["piqp_dense"]["median_us"]
+        base = row["piqp"]["median_us"]
         for entry in row.values():
             entry["ratio_to_piqp"] = ratio(entry["median_us"], base)
     return {
