@@ -16,12 +16,12 @@ Interface: a QP of one row goes to PIQP's dense solver, every larger one to its
 sparse solver. The rows are ``[L_g h_i / scale_i, e_i]`` (:mod:`rta.filter.qp`): three
 dense columns and an identity, with a diagonal Hessian, which the sparse
 factorisation keeps sparse while the dense one pays for the whole (3 + m)-square
-matrix. Measured on QPs of this form (the benchmark's captured filter QPs and random
-rows; same iterations, solutions equal to 1e-15): 5 rows 39 against 50 µs, 20 rows 88
-against 159 µs, 50 rows 169 against 530 µs; with one row the dense solver is 2.5 µs
-faster. The sparse solver gets
-matrices with a fixed pattern made once per size, the three input columns kept even
-where an entry is 0, so every step only overwrites their values.
+matrix. Measured through this adapter, both kinds interleaved call by call (same
+iterations; scripts/bench.py's captured filter QPs and random rows of this form): 2 rows
+39 against 40 µs, 5 rows 57 against 63, 8 rows 63 against 74, 20 rows 113 against 175,
+50 rows 229 against 686; with one row the dense solver is 2.5 µs faster. The sparse
+solver gets matrices with a fixed pattern made once per size, the three input columns
+kept even where an entry is 0, so every step only overwrites their values.
 
 Settings: PIQP's own equilibration is off (``preconditioner_iter = 0``): the rows
 arrive scaled (:mod:`rta.filter.qp`), and it cost 30 % of the solve time here for
