@@ -1316,18 +1316,40 @@ def test_a_setpoint_older_than_the_state_is_held_and_said_so():
 
 def test_reports_kept_without_a_velocity_reach_the_daemons_counters():
     core = ready_core()
-    no_vertical = FLAGS & ~mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+    no_rates = FLAGS & ~(
+        mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+        | mavlink2.ADSB_FLAGS_VALID_VELOCITY
+        | mavlink2.ADSB_FLAGS_VALID_HEADING
+    )
     no_horizontal = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_VELOCITY
-    for icao, flags in ((ICAO, no_vertical), (ICAO + 1, no_vertical), (ICAO + 2, no_horizontal)):
+    for icao, flags in ((ICAO, no_rates), (ICAO + 1, no_rates), (ICAO + 2, no_horizontal)):
         core.handle(adsb([0, 500, -150], [0, -14.7, 2.0], ORIGIN, icao=icao, flags=flags))
     snapshot = core.traffic.snapshot(core.own.latest_vehicle_time_s)
     first = snapshot.velocity_ned_mps[snapshot.icao.tolist().index(ICAO)]
-    assert first[2] == 0.0, "an unflagged vertical speed is not used"
+    assert first.tolist() == [0.0, 0.0, 0.0], "a speed without any flag is not used"
+    third = snapshot.velocity_ned_mps[snapshot.icao.tolist().index(ICAO + 2)]
+    assert third.tolist() == [0.0, 0.0, 2.0], "a flagged vertical speed is used alone"
     core.handle(adsb([0, 500, -150], [0, -14.7, 0], ORIGIN, icao=ICAO + 3, altitude_type=0))
     summary = core.summary()
     assert summary["adsb_no_vertical_velocity"] == 2
-    assert summary["adsb_no_velocity"] == 1
+    assert summary["adsb_no_velocity"] == 3
     assert summary["adsb_pressure_altitude"] == 1
+
+
+def test_a_px4_report_gives_its_vertical_speed_under_the_one_velocity_flag():
+    """PX4 sets VALID_VELOCITY for both planes and never VERTICAL_VELOCITY_VALID.
+
+    Its climb is used (and counted as unflagged): taken as 0, an intruder climbing
+    through the aircraft's altitude was predicted level and passed at 0.09 m.
+    """
+    core = ready_core()
+    px4 = FLAGS & ~mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID
+    core.handle(adsb([0, 500, -150], [0, -14.7, -6.0], ORIGIN, flags=px4))
+    snapshot = core.traffic.snapshot(core.own.latest_vehicle_time_s)
+    np.testing.assert_allclose(snapshot.velocity_ned_mps[0], [0.0, -14.7, -6.0], atol=0.01)
+    summary = core.summary()
+    assert summary["adsb_vertical_velocity_unflagged"] == 1
+    assert "adsb_no_vertical_velocity" not in summary
 
 
 @pytest.mark.parametrize(
@@ -1640,3 +1662,4 @@ def test_inline_a_bad_controller_setpoint_is_refused_and_said_so():
     (report,) = core.handle_upstream(msg)
     assert report.text == "RTA bad setpoint: thrust outside 0..1"
     assert core.summary()["setpoint_thrust_out_of_range"] == 1
+

@@ -15,7 +15,9 @@ beyond 90 deg, altitude outside [-1 km, 50 km]), a report from the far past, and
 track when the table is full and the newcomer is farther away than every track held
 (a flood of far-away addresses cannot push out a nearby intruder). Reports without
 valid heading or speed are kept as tracks with zero velocity in that plane and counted
-as ``no_velocity`` (horizontal) or ``no_vertical_velocity``; so are reports whose
+as ``no_velocity`` (horizontal) or ``no_vertical_velocity`` (neither the vertical nor
+the horizontal velocity flag: PX4's one flag covers both, see
+:meth:`TrafficTable._velocity_of`); so are reports whose
 heading or speed is impossible (heading >= 360 deg, speeds faster than any aircraft),
 counted as ``heading_out_of_range``, ``speed_out_of_range`` or
 ``vertical_speed_out_of_range``: their position is still good.
@@ -235,6 +237,13 @@ class TrafficTable:
         "unknown" value); the speed beyond it is the fastest speed in those planes (0
         when the report gives both). The position of such a report is still good:
         refusing it whole left a real intruder out of the filter.
+
+        The vertical speed counts as given when either ``VERTICAL_VELOCITY_VALID`` or
+        ``VALID_VELOCITY`` is set. PX4 has one velocity flag for both planes and never
+        sets the vertical one; taking its climb as 0 put an intruder climbing through the
+        aircraft's altitude at 0.09 m (a PX4-like client's audit). Taken without its own
+        flag, it is counted as ``vertical_velocity_unflagged``, and the test that tells
+        two aircraft apart still allows any climb for it.
         """
         velocity = np.zeros(3)
         unknown_speed = 0.0
@@ -255,7 +264,8 @@ class TrafficTable:
             unknown_speed += ADSB_MAX_HORIZONTAL_MPS
         climb = msg.ver_velocity / 100.0
         problem = None
-        if not msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID:
+        flagged = bool(msg.flags & mavlink2.ADSB_FLAGS_VERTICAL_VELOCITY_VALID)
+        if not flagged and not msg.flags & mavlink2.ADSB_FLAGS_VALID_VELOCITY:
             problem = "no_vertical_velocity"
         elif abs(climb) > ADSB_MAX_VERTICAL_MPS:
             problem = "vertical_speed_out_of_range"
@@ -263,6 +273,11 @@ class TrafficTable:
             velocity[2] = -climb
         else:
             self.degraded[problem] += 1
+        if not flagged and problem is None:
+            # PX4's one velocity flag covers both planes (it never sets the vertical one)
+            self.degraded["vertical_velocity_unflagged"] += 1
+        if problem is not None or not flagged:
+            # for telling two aircraft apart, an unflagged climb may be wrong: allow any
             unknown_speed += ADSB_MAX_VERTICAL_MPS
         return velocity, unknown_speed
 
