@@ -1663,3 +1663,39 @@ def test_inline_a_bad_controller_setpoint_is_refused_and_said_so():
     assert report.text == "RTA bad setpoint: thrust outside 0..1"
     assert core.summary()["setpoint_thrust_out_of_range"] == 1
 
+
+def fly_head_on(core, echo, steps=40):
+    """50 Hz setpoints with an intruder head-on; ``echo``: each repeats the last command."""
+    core.handle(adsb([0, 900, -140], [0, -20.0, 0], ORIGIN))  # rates inside the box
+    texts, command = [], None
+    for k in range(steps):
+        t_ms = 1000 + 20 * k
+        for msg in state(t_ms):
+            core.handle(msg)
+        msg = telemetry.attitude_target(ENCODER, t_ms, np.zeros(7), np.zeros(3), 0.0, THRUST_MAP)
+        if echo and command is not None:
+            msg.body_roll_rate, msg.body_pitch_rate = (
+                command.body_roll_rate,
+                command.body_pitch_rate,
+            )
+        replies = core.handle(over_the_wire(msg))
+        texts += [m.text for m in replies if m.get_type() == "STATUSTEXT"]
+        command = next(m for m in replies if m.get_type() == "SET_ATTITUDE_TARGET")
+    return texts
+
+
+def test_an_autopilot_that_reports_back_the_rtas_command_is_told_to_run_inline():
+    """PX4 in offboard mode reports the setpoint it was sent: the RTA would filter itself."""
+    core = ready_core()
+    texts = fly_head_on(core, echo=True)
+    assert core.counters["interventions"] > 30
+    assert core.counters["setpoint_repeats_command"] >= 30
+    assert texts.count("RTA setpoint repeats its command: use --upstream") == 1
+
+
+def test_a_nominal_setpoint_is_not_taken_for_an_echo():
+    core = ready_core()
+    texts = fly_head_on(core, echo=False)
+    assert core.counters["interventions"] > 30
+    assert "setpoint_repeats_command" not in core.counters
+    assert not any("repeats" in text for text in texts)

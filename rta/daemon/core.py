@@ -60,6 +60,7 @@ from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import Mission
 from fixedwing.plausible import ORIGIN_MAX_ABS_ALTITUDE_M
 from mavio.ratelimit import RateLimitedLog
+from rta.daemon.echo_check import ECHOES_TO_REPORT, EchoCheck
 from rta.daemon.frame import mission_in_frame
 from rta.daemon.origin_check import MAX_PAIR_GAP_S, OriginCheck
 from rta.daemon.own_state import CLOCK_JUMP_S, PART_OF, OwnState
@@ -183,6 +184,7 @@ class RTACore:
         self._hold_announced = False
         self._newest_setpoint_ms: int | None = None
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
+        self._echo = EchoCheck()
         self._last_infeasible_ms: int | None = None
         self._intervening = False
         self._reported_ms: dict[str, int] = {}
@@ -296,7 +298,23 @@ class RTACore:
             return self.hold("no_state", "no autopilot telemetry yet")
         if vehicle_ms != setpoint.time_boot_ms:
             setpoint = dataclasses.replace(setpoint, time_boot_ms=vehicle_ms)
-        return self.answer(setpoint)
+        echo = kind == "ATTITUDE_TARGET" and self._echo.repeats_command(
+            msg.body_roll_rate, msg.body_pitch_rate
+        )
+        replies = self.answer(setpoint)
+        if echo:
+            self.count(
+                "setpoint_repeats_command",
+                "ATTITUDE_TARGET repeats the RTA's last command: the autopilot reports the "
+                "offboard setpoint it was sent (PX4 in offboard mode), not its nominal one, "
+                "so the RTA filters its own output; run it inline (--upstream) instead",
+            )
+            if self._echo.in_a_row >= ECHOES_TO_REPORT and self._report_due(
+                "setpoint_repeats_command", setpoint.time_boot_ms
+            ):
+                text = "RTA setpoint repeats its command: use --upstream"
+                replies.append(self.status(mavlink2.MAV_SEVERITY_WARNING, text))
+        return replies
 
     def _stamp_refused(
         self, stamp_ms: int, newest_ms: int | None = None
@@ -511,6 +529,8 @@ class RTACore:
         self.filter_times.add(time.perf_counter() - started)
         self.counters["setpoints_answered"] += 1
         self.last_answer = Answer(setpoint, result)
+        box = self.filter.settings
+        self._echo.commanded(setpoint.u_des, result.u, box.u_min, box.u_max)
         return [self._command(setpoint, sample.x, result), *self._reports(setpoint, result)]
 
     def _command(

@@ -1,0 +1,54 @@
+"""Whether the autopilot's ATTITUDE_TARGET repeats the daemon's own commands.
+
+The daemon filters the nominal controller's setpoint that ATTITUDE_TARGET carries. PX4
+in offboard mode reports there the setpoint it was given instead, that is the daemon's
+last command: the daemon then filters its own output, and every intervention is kept
+and compounded (a PX4-like client's audit: the speed fell to the stall limit and the
+altitude from 150 m to 56 m with nothing near). With PX4 the daemon belongs inline,
+between the offboard controller and the autopilot (``--upstream``).
+
+An echo is recognised when a setpoint's roll and pitch rates are exactly, as the 32-bit
+floats of the wire, those of the last command that changed them. A command that passed
+the rates on unchanged is not compared: a nominal controller that holds its setpoint
+would repeat it too; nor one with a rate at a bound of the input box, where a nominal
+controller's own saturation can give the same number.
+"""
+
+import numpy as np
+
+__all__ = ["ECHOES_TO_REPORT", "EchoCheck"]
+
+#: Echoes in a row before they are reported on the link.
+ECHOES_TO_REPORT = 3
+
+
+class EchoCheck:
+    """Compares each ATTITUDE_TARGET's rates with the last command that changed them."""
+
+    def __init__(self) -> None:
+        self._changed: tuple[float, float] | None = None
+        #: Setpoints in a row that repeated a command.
+        self.in_a_row = 0
+
+    def commanded(
+        self, u_des: np.ndarray, u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
+    ) -> None:
+        """Note a command ``u`` for ``u_des`` (``[A_T, P, Q]``, inside ``[u_min, u_max]``).
+
+        Its rates are kept if it changed them and neither is at a bound.
+        """
+        rates = _on_the_wire(u)
+        inside = bool(np.all((u_min[1:3] < u[1:3]) & (u[1:3] < u_max[1:3])))
+        self._changed = rates if inside and rates != _on_the_wire(u_des) else None
+
+    def repeats_command(self, roll_rate_radps: float, pitch_rate_radps: float) -> bool:
+        """Whether a setpoint with these rates (rad/s, as received) repeats the last change."""
+        echo = self._changed is not None and (roll_rate_radps, pitch_rate_radps) == self._changed
+        self.in_a_row = self.in_a_row + 1 if echo else 0
+        return echo
+
+
+def _on_the_wire(u: np.ndarray) -> tuple[float, float]:
+    """The roll and pitch rates of ``[A_T, P, Q]`` as a 32-bit MAVLink field gives them back."""
+    rates = np.asarray(u, dtype=float)[1:3].astype(np.float32).tolist()
+    return rates[0], rates[1]
