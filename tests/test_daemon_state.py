@@ -345,6 +345,23 @@ def test_a_bad_report_before_the_vehicle_clock_is_counted_and_not_reported():
     assert core.counters["adsb_invalid_flags"] == 1
 
 
+@pytest.mark.parametrize(
+    ("flags", "text"),
+    [
+        (NO_ALTITUDE, "RTA ignoring ADS-B B20001: no altitude"),
+        (NO_COORDS, "RTA ignoring ADS-B B20001: no position"),
+        (0, "RTA ignoring ADS-B B20001: no position or altitude"),
+    ],
+)
+def test_a_report_refused_for_its_flags_says_what_it_lacks(flags, text, caplog):
+    """invalid_flags did not say that an aircraft without altitude is not avoided at all."""
+    core = ready_core()
+    replies = core.handle(adsb([0, 500, -150], [0, -25.0, 0], ORIGIN, flags=flags))
+    assert [m.text for m in replies] == [text]
+    assert core.counters["adsb_invalid_flags"] == 1
+    assert any("not avoided" in r.getMessage() for r in caplog.records)
+
+
 def test_a_report_without_velocity_is_kept_still_and_counted():
     table = table_at(ORIGIN)
     flags = FLAGS & ~mavlink2.ADSB_FLAGS_VALID_VELOCITY

@@ -71,7 +71,7 @@ from rta.daemon.setpoints import (
     SetpointSource,
 )
 from rta.daemon.timing import AnswerTimes
-from rta.daemon.traffic import TrafficTable
+from rta.daemon.traffic import TrafficTable, lacking
 from rta.filter.safety_filter import FilterResult, SafetyFilter
 
 __all__ = ["INFEASIBLE_VALUE_NAME", "Answer", "RTACore"]
@@ -364,14 +364,19 @@ class RTACore:
         doubled = self.traffic.degraded["two_positions"]
         reason = self.traffic.offer(msg, now, self.own.position_ned_m)
         if reason is not None:
-            self.count(f"adsb_{reason}", f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}")
+            why = lacking(msg.flags) if reason == "invalid_flags" else reason
+            self.count(
+                f"adsb_{reason}",
+                f"ADSB_VEHICLE {msg.ICAO_address:06X} rejected: {reason}"
+                + (f" ({why}: this aircraft is not avoided)" if why != reason else ""),
+            )
             expected = reason in ("no_origin", "no_clock", "own_aircraft")
             if (
                 not expected
                 and math.isfinite(now)  # no vehicle time yet: nothing to rate-limit it by
                 and self._report_due("adsb_rejected", round(now * 1000.0))
             ):
-                text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {reason}"
+                text = f"RTA ignoring ADS-B {msg.ICAO_address:06X}: {why}"
                 return [self.status(mavlink2.MAV_SEVERITY_WARNING, text)]
         elif self.traffic.rejected["evicted_far_track"] > evicted:
             self.count(

@@ -60,7 +60,7 @@ from fixedwing.plausible import (
 )
 from rta.filter.nearby import SECOND_POSITION, TrafficSnapshot
 
-__all__ = ["TrafficTable"]
+__all__ = ["TrafficTable", "lacking"]
 
 #: Largest position error of one report (m): beyond it plus manoeuvres, another aircraft.
 _REPORT_ERROR_M = 1000.0
@@ -69,6 +69,23 @@ _MAX_ACCELERATION_MPS2 = 50.0
 
 _NEEDED = mavlink2.ADSB_FLAGS_VALID_COORDS | mavlink2.ADSB_FLAGS_VALID_ALTITUDE
 _HORIZONTAL = mavlink2.ADSB_FLAGS_VALID_HEADING | mavlink2.ADSB_FLAGS_VALID_VELOCITY
+
+
+def lacking(flags: int) -> str:
+    """What a report refused as ``invalid_flags`` lacks, in words: ``"no altitude"``.
+
+    For the operator: without its altitude (or its position) the aircraft is not avoided
+    at all, and ``invalid_flags`` did not say which.
+    """
+    missing = [
+        name
+        for flag, name in (
+            (mavlink2.ADSB_FLAGS_VALID_COORDS, "position"),
+            (mavlink2.ADSB_FLAGS_VALID_ALTITUDE, "altitude"),
+        )
+        if not flags & flag
+    ]
+    return "no " + " or ".join(missing)
 
 
 class TrafficTable:
