@@ -80,6 +80,14 @@ log = logging.getLogger("rta.daemon")
 
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
+#: Vehicle time (s) for which a hold that named a telemetry stream asks for it faster.
+STREAM_REQUEST_WINDOW_S = 5.0
+#: MAVLink ids of the own-state streams the filter needs.
+_STREAM_IDS = {
+    "ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+    "LOCAL_POSITION_NED": mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "VFR_HUD": mavlink2.MAVLINK_MSG_ID_VFR_HUD,
+}
 #: What a refused ATTITUDE_TARGET's reason means, for the STATUSTEXT (at most 32 bytes).
 _SETPOINT_PROBLEMS = {
     "setpoint_without_rates": "rates or thrust flagged ignored",
@@ -185,6 +193,7 @@ class RTACore:
         self._newest_setpoint_ms: int | None = None
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
         self._echo = EchoCheck()
+        self._slow_streams: dict[str, float] = {}  # vehicle time of each stream's last hold
         self._last_infeasible_ms: int | None = None
         self._intervening = False
         self._reported_ms: dict[str, int] = {}
@@ -507,6 +516,7 @@ class RTACore:
             return self.hold("no_origin", "waiting for the NED origin")
         if sample is None:
             missing = self.own.missing()
+            self._slow_streams.update(dict.fromkeys(missing, t_s))
             return self.hold(
                 "no_state",
                 f"no {', '.join(PART_OF[kind] for kind in missing)} yet",
@@ -514,6 +524,7 @@ class RTACore:
             )
         if abs(sample.age_s) > self.stale_after_s:
             if sample.age_s >= 0.0:
+                self._slow_streams[sample.oldest] = t_s
                 return self.hold(
                     "stale_state",
                     f"own state {sample.age_s:.2f} s old ({PART_OF[sample.oldest]})",
@@ -636,6 +647,46 @@ class RTACore:
                 0,
             )
             for message_id in wanted
+        ]
+
+    def stream_requests(self) -> list[mavlink2.MAVLink_message]:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for each own-state stream that came too slowly.
+
+        A stream a hold named (missing, or the oldest part of a stale state) within the
+        last :data:`STREAM_REQUEST_WINDOW_S` of vehicle time is asked for at four times
+        per ``rta.stale_after_s`` (every 125 ms at the default 0.5 s). PX4's default
+        telemetry streams LOCAL_POSITION_NED at 1 Hz, and the daemon held every other
+        second (a PX4-like client's audit). An autopilot that does not support the
+        command answers so, and the hold goes on saying what is missing.
+        """
+        now = self.own.latest_vehicle_time_s
+        wanted = [
+            kind
+            for kind, held_s in self._slow_streams.items()
+            if 0.0 <= now - held_s <= STREAM_REQUEST_WINDOW_S
+        ]
+        interval_us = round(self.stale_after_s / 4.0 * 1e6)
+        for kind in wanted:
+            self.count(
+                "stream_requested",
+                f"asked the autopilot for {kind} every {interval_us / 1000:g} ms "
+                "(MAV_CMD_SET_MESSAGE_INTERVAL): it came too slowly for rta.stale_after_s",
+            )
+        return [
+            self.encoder.command_long_encode(
+                self.system_id,
+                self.autopilot_component_id,
+                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                0,
+                _STREAM_IDS[kind],
+                interval_us,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+            for kind in wanted
         ]
 
     def hold(self, reason: str, text: str, detail: str = "") -> list[mavlink2.MAVLink_message]:

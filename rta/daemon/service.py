@@ -72,6 +72,8 @@ _HEARTBEAT_PERIOD_S = 1.0
 _ANNOUNCE_PERIOD_S = 0.1  # heartbeat period until the autopilot is first heard
 #: How often GPS_GLOBAL_ORIGIN is asked for while HOME_POSITION stands in for it (s).
 _ORIGIN_AGAIN_PERIOD_S = 5.0
+#: Wall time between requests for own-state streams that come too slowly (s).
+_STREAM_REQUEST_PERIOD_S = 2.0
 _POLL_S = 0.05
 #: Vehicle time between expiries of the traffic table (s): on the vehicle's clock, as the
 #: tracks age. With a wall-clock period, a lockstep flight at 30x real time counted an
@@ -205,6 +207,7 @@ class RTADaemon:
         self._last_heartbeat = -math.inf
         self._last_check = -math.inf
         self._last_origin_request = -math.inf
+        self._last_stream_request = -math.inf
         self._last_expire_vehicle_s = -math.inf
         self._last_autopilot_wall = -math.inf
         self._started = time.monotonic()
@@ -366,6 +369,12 @@ class RTADaemon:
             requests = self.core.origin_requests()
             if requests:
                 self._last_origin_request = now
+                for request in requests:
+                    self._send(request)
+        if now - self._last_stream_request >= _STREAM_REQUEST_PERIOD_S:
+            requests = self.core.stream_requests()
+            if requests:
+                self._last_stream_request = now
                 for request in requests:
                     self._send(request)
         if now - self._last_check >= _HEARTBEAT_PERIOD_S:

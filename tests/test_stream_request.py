@@ -1,0 +1,141 @@
+"""An own-state stream that comes too slowly is asked for faster (MAV_CMD_SET_MESSAGE_INTERVAL).
+
+PX4's default telemetry streams LOCAL_POSITION_NED at 1 Hz: the daemon, which needs it
+at least every ``rta.stale_after_s`` (0.5 s), held every other second and the autopilot
+left offboard mode (a PX4-like client's audit). The daemon now asks for the stream a hold
+named, four times per ``rta.stale_after_s``, for as long as holds keep naming it.
+"""
+
+import math
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from fixedwing.geodesy import GeodeticOrigin
+from fixedwing.mission import load_mission
+from mavio import MavEndpoint
+from rta.daemon.core import STREAM_REQUEST_WINDOW_S, RTACore
+from rta.loopback import daemon_command
+from sim_autopilot import telemetry
+from tests.support.procs import daemon_config
+
+CONFIG = "configs/uav-oncoming-25.yaml"
+START_S = 20.0  # longest wait for the daemon to come up (imports, set-up)
+STEP_MS = 20
+X = np.array([0.0, 0.0, -150.0, 0.0, 0.0, math.pi / 2, 25.0])
+
+
+def core_with_origin(mission):
+    core = RTACore(mission)
+    origin = GeodeticOrigin(mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m)
+    for msg in telemetry.origin_messages(core.encoder, origin, 0):
+        core.handle(from_autopilot(msg))
+    return core, origin
+
+
+def from_autopilot(msg):
+    """``msg`` as received from the autopilot 1/1."""
+    wire = mavlink2.MAVLink(None, 1, 1)
+    return wire.parse_char(msg.pack(wire))
+
+
+def step(core, origin, t_ms, with_position):
+    for msg in telemetry.state_messages(core.encoder, t_ms, X, np.zeros(3), 0.45, origin):
+        if with_position or msg.get_type() != "LOCAL_POSITION_NED":
+            core.handle(from_autopilot(msg))
+    setpoint = telemetry.attitude_target(core.encoder, t_ms, X, np.zeros(3), 0.0, core.thrust_map)
+    return core.handle(from_autopilot(setpoint))
+
+
+def test_a_stale_position_asks_for_local_position_at_four_per_stale_period():
+    mission = load_mission(CONFIG)
+    core, origin = core_with_origin(mission)
+    assert core.stream_requests() == []
+    step(core, origin, 1000, with_position=True)
+    assert core.stream_requests() == [], "nothing is asked while the state is fresh"
+    for t_ms in range(1020, 1700, STEP_MS):  # position held at 1.0 s: stale after 1.5 s
+        step(core, origin, t_ms, with_position=False)
+    (request,) = core.stream_requests()
+    assert request.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
+    assert (request.target_system, request.target_component) == (1, 1)
+    assert round(request.param1) == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    assert request.param2 == pytest.approx(mission.rta.stale_after_s / 4.0 * 1e6)
+    assert core.counters["stream_requested"] == 1
+    # fresh again: asked for as long as a hold named it within the window
+    last_ms = 1700 + round(STREAM_REQUEST_WINDOW_S * 1000)
+    for t_ms in range(1700, last_ms + 200, STEP_MS):
+        step(core, origin, t_ms, with_position=True)
+    assert core.stream_requests() == []
+
+
+def test_missing_streams_are_asked_for():
+    core, origin = core_with_origin(load_mission(CONFIG))
+    attitude = telemetry.state_messages(core.encoder, 1000, X, np.zeros(3), 0.45, origin)[0]
+    core.handle(from_autopilot(attitude))
+    setpoint = telemetry.attitude_target(core.encoder, 1000, X, np.zeros(3), 0.0, core.thrust_map)
+    core.handle(from_autopilot(setpoint))
+    asked = {round(r.param1) for r in core.stream_requests()}
+    assert asked == {mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_VFR_HUD}
+
+
+@pytest.mark.loopback
+def test_the_daemon_gets_a_one_hertz_position_stream_raised_and_stops_holding(tmp_path):
+    """A client streaming LOCAL_POSITION_NED at 1 Hz that honours SET_MESSAGE_INTERVAL."""
+    mission = load_mission(CONFIG).with_filter("c3bf")
+    origin = GeodeticOrigin(mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m)
+    config, port = daemon_config(mission, tmp_path / "m.yaml")
+    autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
+    mav = autopilot.mav
+    daemon = subprocess.Popen(
+        daemon_command(config, tmp_path / "logs"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    position_every_ms, requests, answered = 1000, [], []
+    try:
+        deadline = time.monotonic() + START_S
+        while not any(m.get_srcComponent() == 191 for m in autopilot.poll(0.2)):
+            assert time.monotonic() < deadline, f"the daemon did not start in {START_S:.0f} s"
+            assert daemon.poll() is None, f"the daemon exited with {daemon.returncode}"
+        for msg in telemetry.origin_messages(mav, origin, 0):
+            autopilot.send(msg)
+        for k in range(400):  # 8 s at 50 Hz, at about real time
+            t_ms = 10_000 + k * STEP_MS
+            for msg in telemetry.state_messages(mav, t_ms, X, np.zeros(3), 0.45, origin):
+                if msg.get_type() != "LOCAL_POSITION_NED" or t_ms % position_every_ms == 0:
+                    autopilot.send(msg)
+            autopilot.send(
+                telemetry.attitude_target(
+                    mav, t_ms, X, np.zeros(3), 0.0, mission.vehicle.thrust.thrust_map()
+                )
+            )
+            end = time.monotonic() + STEP_MS / 1000.0
+            while (left := end - time.monotonic()) > 0:
+                for msg in autopilot.poll(left):
+                    kind = msg.get_type()
+                    if kind == "SET_ATTITUDE_TARGET":
+                        answered.append(msg.time_boot_ms)
+                    elif (
+                        kind == "COMMAND_LONG"
+                        and msg.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
+                    ):
+                        requests.append((t_ms, round(msg.param1), msg.param2))
+                        if round(msg.param1) == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+                            position_every_ms = max(
+                                STEP_MS, round(msg.param2 / 1000 / STEP_MS) * STEP_MS
+                            )
+    finally:
+        autopilot.close()
+        daemon.terminate()
+        daemon.wait(timeout=10)
+    assert requests, "the daemon never asked for the slow stream"
+    first_ms, message_id, interval_us = requests[0]
+    assert message_id == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+    assert interval_us == pytest.approx(125_000)
+    assert first_ms < 10_000 + 4000, "asked within 4 s of the first hold"
+    late = [t for t in range(first_ms + 1000, 10_000 + 400 * STEP_MS, STEP_MS)]
+    missing = sorted(set(late) - set(answered))
+    assert len(missing) <= 3, f"setpoints still held after the request: {missing[:10]}"
