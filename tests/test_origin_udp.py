@@ -10,8 +10,6 @@ GLOBAL_POSITION_INT and LOCAL_POSITION_NED put it, and intervene.
 """
 
 import math
-import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -20,9 +18,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from mavio import MavEndpoint
-from rta.loopback import daemon_command
 from sim_autopilot import telemetry
-from tests.support.procs import daemon_config
+from tests.support.procs import daemon_config, daemon_heard_by
 
 pytestmark = pytest.mark.loopback
 
@@ -48,17 +45,9 @@ def test_the_daemon_moves_an_ardupilot_home_origin_to_the_position_and_avoids(
     config, port = daemon_config(mission, tmp_path / "m.yaml")
     autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
     mav = autopilot.mav
-    daemon = subprocess.Popen(
-        daemon_command(config, tmp_path / "logs"),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    daemon = daemon_heard_by(autopilot, config, tmp_path / "logs", START_S)
     texts, answers = [], 0
     try:
-        deadline = time.monotonic() + START_S
-        while not any(m.get_srcComponent() == 191 for m in autopilot.poll(0.2)):
-            assert time.monotonic() < deadline, f"the daemon did not start in {START_S:.0f} s"
-            assert daemon.poll() is None, f"the daemon exited with {daemon.returncode}"
         for step in range(250):  # 5 s of flight at 50 Hz, at about real time
             t_ms = 10_000 + step * STEP_MS
             t_s = step * STEP_MS / 1000.0

@@ -7,7 +7,6 @@ named, four times per ``rta.stale_after_s``, for as long as holds keep naming it
 """
 
 import math
-import subprocess
 import time
 
 import numpy as np
@@ -18,9 +17,8 @@ from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from mavio import MavEndpoint
 from rta.daemon.core import STREAM_REQUEST_WINDOW_S, RTACore
-from rta.loopback import daemon_command
 from sim_autopilot import telemetry
-from tests.support.procs import daemon_config
+from tests.support.procs import daemon_config, daemon_heard_by
 
 CONFIG = "configs/uav-oncoming-25.yaml"
 START_S = 20.0  # longest wait for the daemon to come up (imports, set-up)
@@ -89,17 +87,9 @@ def test_the_daemon_gets_a_one_hertz_position_stream_raised_and_stops_holding(tm
     config, port = daemon_config(mission, tmp_path / "m.yaml")
     autopilot = MavEndpoint(f"udpin:127.0.0.1:{port}", 1, 1)
     mav = autopilot.mav
-    daemon = subprocess.Popen(
-        daemon_command(config, tmp_path / "logs"),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    daemon = daemon_heard_by(autopilot, config, tmp_path / "logs", START_S)
     position_every_ms, requests, answered = 1000, [], []
     try:
-        deadline = time.monotonic() + START_S
-        while not any(m.get_srcComponent() == 191 for m in autopilot.poll(0.2)):
-            assert time.monotonic() < deadline, f"the daemon did not start in {START_S:.0f} s"
-            assert daemon.poll() is None, f"the daemon exited with {daemon.returncode}"
         for msg in telemetry.origin_messages(mav, origin, 0):
             autopilot.send(msg)
         for k in range(400):  # 8 s at 50 Hz, at about real time

@@ -51,6 +51,7 @@ import logging
 import math
 import select
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -365,18 +366,12 @@ class RTADaemon:
         # once a second while the origin is unknown (at once after a reboot); while
         # HOME_POSITION stands in, GPS_GLOBAL_ORIGIN every few seconds
         period = _HEARTBEAT_PERIOD_S if self.core.origin is None else _ORIGIN_AGAIN_PERIOD_S
-        if now - self._last_origin_request >= period:
-            requests = self.core.origin_requests()
-            if requests:
-                self._last_origin_request = now
-                for request in requests:
-                    self._send(request)
-        if now - self._last_stream_request >= _STREAM_REQUEST_PERIOD_S:
-            requests = self.core.stream_requests()
-            if requests:
-                self._last_stream_request = now
-                for request in requests:
-                    self._send(request)
+        self._last_origin_request = self._request_if_due(
+            now, self._last_origin_request, period, self.core.origin_requests
+        )
+        self._last_stream_request = self._request_if_due(
+            now, self._last_stream_request, _STREAM_REQUEST_PERIOD_S, self.core.stream_requests
+        )
         if now - self._last_check >= _HEARTBEAT_PERIOD_S:
             self._last_check = now
             if not heard:
@@ -401,6 +396,24 @@ class RTADaemon:
                     f"{expired} ADS-B track(s) not heard for {timeout_s:g} s dropped",
                     n=expired,
                 )
+
+    def _request_if_due(
+        self,
+        now: float,
+        last_s: float,
+        period_s: float,
+        requests: Callable[[], list[mavlink2.MAVLink_message]],
+    ) -> float:
+        """Send what ``requests()`` gives once ``period_s`` has passed since ``last_s``.
+
+        Returns the wall time (s) of the last sending: ``now`` if anything went out.
+        """
+        if now - last_s < period_s:
+            return last_s
+        out = requests()
+        for request in out:
+            self._send(request)
+        return now if out else last_s
 
     def _warn_if_unheard(self, now: float) -> None:
         """Say so while nothing has come from the autopilot: a wrong link, URL or ids."""

@@ -21,6 +21,7 @@ import yaml
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fixedwing.mission import Mission
+from mavio import MavEndpoint
 from rta.loopback import autopilot_command, daemon_command, free_udp_port, write_mission
 
 __all__ = [
@@ -65,6 +66,29 @@ def daemon_config(mission: Mission, path: Path) -> tuple[Path, int]:
     port = free_udp_port()
     link = mission.mavlink.model_copy(update={"rta_url": f"udpout:127.0.0.1:{port}"})
     return write_mission(mission.model_copy(update={"mavlink": link}), path), port
+
+
+def daemon_heard_by(
+    autopilot: MavEndpoint, config: Path, log_dir: Path, start_s: float = 20.0
+) -> subprocess.Popen:
+    """Start ``rta daemon`` on ``config`` and wait until ``autopilot`` hears it (bounded).
+
+    ``autopilot`` is the test's end of the link (``udpin`` on the port of
+    :func:`daemon_config`); the caller stops the daemon by its pid.
+    """
+    daemon = subprocess.Popen(
+        daemon_command(config, log_dir), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + start_s
+    try:
+        while not any(m.get_srcComponent() == 191 for m in autopilot.poll(0.2)):
+            assert time.monotonic() < deadline, f"the daemon did not start in {start_s:.0f} s"
+            assert daemon.poll() is None, f"the daemon exited with {daemon.returncode}"
+    except BaseException:
+        daemon.terminate()
+        daemon.wait(timeout=10)
+        raise
+    return daemon
 
 
 def rss_kb(pid: int) -> int:
