@@ -730,8 +730,9 @@ class RTACore:
         ADS-B reports kept without a horizontal or a vertical velocity are counted as
         ``adsb_no_velocity`` and ``adsb_no_vertical_velocity``, or, when the one they
         gave was impossible, ``adsb_heading_out_of_range``, ``adsb_speed_out_of_range``
-        and ``adsb_vertical_speed_out_of_range``; those with a barometric altitude as
-        ``adsb_pressure_altitude``.
+        and ``adsb_vertical_speed_out_of_range``; those whose climb was taken without its
+        own flag (PX4's) as ``adsb_vertical_velocity_unflagged``; those with a barometric
+        altitude as ``adsb_pressure_altitude``.
 
         For the daemon's final log line. Gauges: ``tracks`` and ``tracks_peak`` (the
         traffic table now and at its fullest), ``clock_resets`` (autopilot reboots seen)
