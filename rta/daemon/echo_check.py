@@ -14,12 +14,15 @@ would repeat it too; nor one with a rate at a bound of the input box, where a no
 controller's own saturation can give the same number.
 """
 
+import struct
+
 import numpy as np
 
 __all__ = ["ECHOES_TO_REPORT", "EchoCheck"]
 
 #: Echoes in a row before they are reported on the link.
 ECHOES_TO_REPORT = 3
+_FLOAT32_PAIR = struct.Struct("<2f")
 
 
 class EchoCheck:
@@ -35,11 +38,16 @@ class EchoCheck:
     ) -> None:
         """Note a command ``u`` for ``u_des`` (``[A_T, P, Q]``, inside ``[u_min, u_max]``).
 
-        Its rates are kept if it changed them and neither is at a bound.
+        Its rates are kept if it changed them and neither is at a bound. On floats: this
+        runs for every setpoint answered.
         """
-        rates = _on_the_wire(u)
-        inside = bool(np.all((u_min[1:3] < u[1:3]) & (u[1:3] < u_max[1:3])))
-        self._changed = rates if inside and rates != _on_the_wire(u_des) else None
+        _, p, q = u.tolist()
+        _, p_lo, q_lo = u_min.tolist()
+        _, p_hi, q_hi = u_max.tolist()
+        rates = _on_the_wire(p, q)
+        inside = p_lo < p < p_hi and q_lo < q < q_hi
+        changed = rates != _on_the_wire(*u_des.tolist()[1:3])
+        self._changed = rates if inside and changed else None
 
     def repeats_command(self, roll_rate_radps: float, pitch_rate_radps: float) -> bool:
         """Whether a setpoint with these rates (rad/s, as received) repeats the last change."""
@@ -48,7 +56,6 @@ class EchoCheck:
         return echo
 
 
-def _on_the_wire(u: np.ndarray) -> tuple[float, float]:
-    """The roll and pitch rates of ``[A_T, P, Q]`` as a 32-bit MAVLink field gives them back."""
-    rates = np.asarray(u, dtype=float)[1:3].astype(np.float32).tolist()
-    return rates[0], rates[1]
+def _on_the_wire(roll_rate_radps: float, pitch_rate_radps: float) -> tuple[float, float]:
+    """The two rates as a 32-bit MAVLink field gives them back."""
+    return _FLOAT32_PAIR.unpack(_FLOAT32_PAIR.pack(roll_rate_radps, pitch_rate_radps))
