@@ -16,7 +16,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from mavio import MavEndpoint
-from rta.daemon.core import STREAM_REQUEST_WINDOW_S, RTACore
+from rta.daemon.core import RTACore
+from rta.daemon.slow_streams import WINDOW_S
 from sim_autopilot import telemetry
 from tests.support.procs import daemon_config, daemon_heard_by
 
@@ -54,7 +55,10 @@ def test_a_stale_position_asks_for_local_position_at_four_per_stale_period():
     assert core.stream_requests() == []
     step(core, origin, 1000, with_position=True)
     assert core.stream_requests() == [], "nothing is asked while the state is fresh"
-    for t_ms in range(1020, 1700, STEP_MS):  # position held at 1.0 s: stale after 1.5 s
+    for t_ms in range(1020, 1700, STEP_MS):  # position held at 1.0 s: stale from 1.5 s
+        step(core, origin, t_ms, with_position=False)
+    assert core.stream_requests() == [], "holds named it for less than rta.stale_after_s"
+    for t_ms in range(1700, 2100, STEP_MS):
         step(core, origin, t_ms, with_position=False)
     (request,) = core.stream_requests()
     assert request.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
@@ -62,21 +66,62 @@ def test_a_stale_position_asks_for_local_position_at_four_per_stale_period():
     assert round(request.param1) == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
     assert request.param2 == pytest.approx(mission.rta.stale_after_s / 4.0 * 1e6)
     assert core.counters["stream_requested"] == 1
-    # fresh again: asked for as long as a hold named it within the window
-    last_ms = 1700 + round(STREAM_REQUEST_WINDOW_S * 1000)
-    for t_ms in range(1700, last_ms + 200, STEP_MS):
+    step(core, origin, 2100, with_position=True)
+    assert core.stream_requests() == [], "fresh now: the stream came at last"
+    for t_ms in range(2120, 2120 + round(WINDOW_S * 1000) + 200, STEP_MS):
         step(core, origin, t_ms, with_position=True)
     assert core.stream_requests() == []
 
 
-def test_missing_streams_are_asked_for():
+def test_streams_missing_for_a_stale_period_are_asked_for():
+    core, origin = core_with_origin(load_mission(CONFIG))
+    for t_ms in range(1000, 1600, STEP_MS):  # ATTITUDE and setpoints only
+        attitude = telemetry.state_messages(core.encoder, t_ms, X, np.zeros(3), 0.45, origin)[0]
+        core.handle(from_autopilot(attitude))
+        setpoint = telemetry.attitude_target(
+            core.encoder, t_ms, X, np.zeros(3), 0.0, core.thrust_map
+        )
+        core.handle(from_autopilot(setpoint))
+    asked = {round(r.param1) for r in core.stream_requests()}
+    assert asked == {mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_VFR_HUD}
+
+
+def test_a_stream_late_only_at_start_up_is_not_slowed_down():
+    """A setpoint before the first VFR_HUD held the daemon "not received" for a moment,
+    and it asked a 10 Hz VFR_HUD down to 8 Hz (a re-audit with a PX4-like client)."""
     core, origin = core_with_origin(load_mission(CONFIG))
     attitude = telemetry.state_messages(core.encoder, 1000, X, np.zeros(3), 0.45, origin)[0]
     core.handle(from_autopilot(attitude))
     setpoint = telemetry.attitude_target(core.encoder, 1000, X, np.zeros(3), 0.0, core.thrust_map)
     core.handle(from_autopilot(setpoint))
-    asked = {round(r.param1) for r in core.stream_requests()}
-    assert asked == {mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_VFR_HUD}
+    assert core.counters["held_no_state"] == 1
+    for t_ms in range(1020, 3000, STEP_MS):
+        step(core, origin, t_ms, with_position=True)
+    assert core.stream_requests() == []
+
+
+def test_an_autopilot_that_refuses_the_command_is_not_asked_again(caplog):
+    core, origin = core_with_origin(load_mission(CONFIG))
+    for t_ms in range(1000, 1600, STEP_MS):
+        attitude = telemetry.state_messages(core.encoder, t_ms, X, np.zeros(3), 0.45, origin)[0]
+        core.handle(from_autopilot(attitude))
+    setpoint = telemetry.attitude_target(core.encoder, 1600, X, np.zeros(3), 0.0, core.thrust_map)
+    for t_ms in (1000, 1600):
+        core.handle(from_autopilot(stamped(setpoint, t_ms)))
+    assert core.stream_requests()
+    ack = core.encoder.command_ack_encode(
+        mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink2.MAV_RESULT_UNSUPPORTED, 0, 0, 1, 191
+    )
+    core.handle(from_autopilot(ack))
+    assert core.stream_requests() == []
+    assert core.counters["stream_request_refused"] == 1
+    assert any("refused MAV_CMD_SET_MESSAGE_INTERVAL" in r.getMessage() for r in caplog.records)
+
+
+def stamped(setpoint, t_ms):
+    """The same ATTITUDE_TARGET stamped ``t_ms``."""
+    setpoint.time_boot_ms = t_ms
+    return setpoint
 
 
 @pytest.mark.loopback

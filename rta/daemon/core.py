@@ -70,6 +70,7 @@ from rta.daemon.setpoints import (
     DesiredSetpoint,
     SetpointSource,
 )
+from rta.daemon.slow_streams import SlowStreams
 from rta.daemon.timing import AnswerTimes
 from rta.daemon.traffic import TrafficTable, lacking
 from rta.filter.safety_filter import FilterResult, SafetyFilter
@@ -80,8 +81,6 @@ log = logging.getLogger("rta.daemon")
 
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
-#: Vehicle time (s) for which a hold that named a telemetry stream asks for it faster.
-STREAM_REQUEST_WINDOW_S = 5.0
 #: MAVLink ids of the own-state streams the filter needs.
 _STREAM_IDS = {
     "ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
@@ -193,7 +192,7 @@ class RTACore:
         self._newest_setpoint_ms: int | None = None
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
         self._echo = EchoCheck()
-        self._slow_streams: dict[str, float] = {}  # vehicle time of each stream's last hold
+        self._slow_streams = SlowStreams(mission.rta.stale_after_s)
         self._last_infeasible_ms: int | None = None
         self._intervening = False
         self._reported_ms: dict[str, int] = {}
@@ -205,12 +204,15 @@ class RTACore:
         kind = msg.get_type()
         if kind == "ADSB_VEHICLE":
             return self._traffic(msg)
-        if kind not in _AUTOPILOT_ONLY:
-            return []
-        if (msg.get_srcSystem(), msg.get_srcComponent()) != (
+        from_autopilot = (msg.get_srcSystem(), msg.get_srcComponent()) == (
             self.system_id,
             self.autopilot_component_id,
-        ):
+        )
+        if kind == "COMMAND_ACK" and from_autopilot:
+            self._command_ack(msg)
+        if kind not in _AUTOPILOT_ONLY:
+            return []
+        if not from_autopilot:
             self.count(
                 "spoofed_source",
                 f"{kind} from {msg.get_srcSystem()}/{msg.get_srcComponent()} ignored: the "
@@ -516,7 +518,7 @@ class RTACore:
             return self.hold("no_origin", "waiting for the NED origin")
         if sample is None:
             missing = self.own.missing()
-            self._slow_streams.update(dict.fromkeys(missing, t_s))
+            self._slow_streams.named(missing, t_s)
             return self.hold(
                 "no_state",
                 f"no {', '.join(PART_OF[kind] for kind in missing)} yet",
@@ -524,7 +526,7 @@ class RTACore:
             )
         if abs(sample.age_s) > self.stale_after_s:
             if sample.age_s >= 0.0:
-                self._slow_streams[sample.oldest] = t_s
+                self._slow_streams.named([sample.oldest], t_s)
                 return self.hold(
                     "stale_state",
                     f"own state {sample.age_s:.2f} s old ({PART_OF[sample.oldest]})",
@@ -650,27 +652,18 @@ class RTACore:
         ]
 
     def stream_requests(self) -> list[mavlink2.MAVLink_message]:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for each own-state stream that came too slowly.
+        """MAV_CMD_SET_MESSAGE_INTERVAL for each own-state stream that comes too slowly.
 
-        A stream a hold named (missing, or the oldest part of a stale state) within the
-        last :data:`STREAM_REQUEST_WINDOW_S` of vehicle time is asked for at four times
-        per ``rta.stale_after_s`` (every 125 ms at the default 0.5 s). PX4's default
-        telemetry streams LOCAL_POSITION_NED at 1 Hz, and the daemon held every other
-        second (a PX4-like client's audit). An autopilot that does not support the
-        command answers so, and the hold goes on saying what is missing.
+        At four per ``rta.stale_after_s`` (every 125 ms at the default 0.5 s); which
+        streams, and when, is :class:`~rta.daemon.slow_streams.SlowStreams`'s rule.
         """
-        now = self.own.latest_vehicle_time_s
-        wanted = [
-            kind
-            for kind, held_s in self._slow_streams.items()
-            if 0.0 <= now - held_s <= STREAM_REQUEST_WINDOW_S
-        ]
-        interval_us = round(self.stale_after_s / 4.0 * 1e6)
+        wanted = self._slow_streams.due(self.own.latest_vehicle_time_s, self.own.received_s)
+        interval_us = round(self._slow_streams.interval_s * 1e6)
         for kind in wanted:
             self.count(
                 "stream_requested",
                 f"asked the autopilot for {kind} every {interval_us / 1000:g} ms "
-                "(MAV_CMD_SET_MESSAGE_INTERVAL): it came too slowly for rta.stale_after_s",
+                "(MAV_CMD_SET_MESSAGE_INTERVAL): holds named it for rta.stale_after_s",
             )
         return [
             self.encoder.command_long_encode(
@@ -688,6 +681,25 @@ class RTACore:
             )
             for kind in wanted
         ]
+
+    def _command_ack(self, msg: mavlink2.MAVLink_message) -> None:
+        """An autopilot that refuses MAV_CMD_SET_MESSAGE_INTERVAL is not asked again."""
+        if msg.command != mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL or msg.result in (
+            mavlink2.MAV_RESULT_ACCEPTED,
+            mavlink2.MAV_RESULT_IN_PROGRESS,
+        ):
+            return
+        if not self._slow_streams.refused:
+            log.warning(
+                "the autopilot refused MAV_CMD_SET_MESSAGE_INTERVAL (%s): not asked again; "
+                "stream ATTITUDE, LOCAL_POSITION_NED and VFR_HUD at four per "
+                "rta.stale_after_s from its own settings",
+                mavlink2.enums["MAV_RESULT"][msg.result].name
+                if msg.result in mavlink2.enums["MAV_RESULT"]
+                else msg.result,
+            )
+        self._slow_streams.refused = True
+        self.counters["stream_request_refused"] += 1
 
     def hold(self, reason: str, text: str, detail: str = "") -> list[mavlink2.MAVLink_message]:
         """Count a setpoint not answered; report the first of each episode.

@@ -295,6 +295,19 @@ class OwnState:
         oldest_s, oldest = min((tp, "LOCAL_POSITION_NED"), (ta, "ATTITUDE"), (tv, "VFR_HUD"))
         return StateSample(x=x, age_s=t_s - oldest_s, oldest=oldest)
 
+    def received_s(self, kind: str) -> float:
+        """Vehicle time (s) of the newest accepted message of type ``kind``.
+
+        ``kind`` is a key of :data:`PART_OF`; minus infinity if none came since the start
+        or the last reboot.
+        """
+        part = {
+            "ATTITUDE": self._attitude,
+            "LOCAL_POSITION_NED": self._position,
+            "VFR_HUD": self._airspeed,
+        }[kind]
+        return -math.inf if part is None else part[0]
+
     def missing(self) -> list[str]:
         """The own-state messages not received since the start (or the last reboot)."""
         parts = (
