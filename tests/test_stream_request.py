@@ -108,11 +108,26 @@ def test_an_autopilot_that_refuses_the_command_is_not_asked_again(caplog):
     setpoint = telemetry.attitude_target(core.encoder, 1600, X, np.zeros(3), 0.0, core.thrust_map)
     for t_ms in (1000, 1600):
         core.handle(from_autopilot(stamped(setpoint, t_ms)))
+
+    def refusal(target_component):
+        return from_autopilot(
+            core.encoder.command_ack_encode(
+                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                mavlink2.MAV_RESULT_UNSUPPORTED,
+                0,
+                0,
+                1,
+                target_component,
+            )
+        )
+
+    core.handle(refusal(191))
+    assert core.counters["stream_request_refused"] == 0, "refused before it was asked"
     assert core.stream_requests()
-    ack = core.encoder.command_ack_encode(
-        mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink2.MAV_RESULT_UNSUPPORTED, 0, 0, 1, 191
-    )
-    core.handle(from_autopilot(ack))
+    core.handle(refusal(190))  # another component's request, answered on the same link
+    assert core.counters["stream_request_refused"] == 0
+    assert core.stream_requests()
+    core.handle(refusal(191))
     assert core.stream_requests() == []
     assert core.counters["stream_request_refused"] == 1
     assert any("refused MAV_CMD_SET_MESSAGE_INTERVAL" in r.getMessage() for r in caplog.records)

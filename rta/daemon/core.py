@@ -683,10 +683,18 @@ class RTACore:
         ]
 
     def _command_ack(self, msg: mavlink2.MAVLink_message) -> None:
-        """An autopilot that refuses MAV_CMD_SET_MESSAGE_INTERVAL is not asked again."""
-        if msg.command != mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL or msg.result in (
-            mavlink2.MAV_RESULT_ACCEPTED,
-            mavlink2.MAV_RESULT_IN_PROGRESS,
+        """An autopilot that refuses MAV_CMD_SET_MESSAGE_INTERVAL is not asked again.
+
+        Only an answer to the daemon's own request counts: after one was sent, and
+        addressed to the daemon or to nobody in particular (inline, the controller's own
+        commands are answered on the same link).
+        """
+        if (
+            msg.command != mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
+            or msg.result in (mavlink2.MAV_RESULT_ACCEPTED, mavlink2.MAV_RESULT_IN_PROGRESS)
+            or not self.counters["stream_requested"]
+            or msg.target_system not in (0, self.system_id)
+            or msg.target_component not in (0, self.encoder.srcComponent)
         ):
             return
         if not self._slow_streams.refused:
