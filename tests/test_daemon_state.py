@@ -373,6 +373,44 @@ def test_a_report_without_velocity_is_kept_still_and_counted():
 
 
 @pytest.mark.parametrize(
+    ("second_s", "second_ne", "expected_ne"),
+    [
+        pytest.param(2.0, [-30.0, 475.0], [-30.0, -25.0], id="1-s-later"),
+        pytest.param(3.5, [30.0, 400.0], [12.0, -40.0], id="2.5-s-later"),
+        pytest.param(1.2, [0.0, 490.0], [0.0, 0.0], id="too-soon"),
+        pytest.param(7.0, [0.0, 400.0], [0.0, 0.0], id="beyond-the-time-out"),
+    ],
+)
+def test_a_track_without_velocity_takes_its_horizontal_velocity_from_its_reports(
+    second_s, second_ne, expected_ne
+):
+    """Positions only (no heading or speed flags): the track moves as its reports do.
+
+    Standing still between reports, such an intruder came within 26.7 m of a 30 m
+    radius (a PX4-like client's audit). Two reports less than 0.5 s apart, or further
+    apart than the track time-out (5 s), give nothing.
+    """
+    table = table_at(ORIGIN)
+    flags = FLAGS & ~(mavlink2.ADSB_FLAGS_VALID_VELOCITY | mavlink2.ADSB_FLAGS_VALID_HEADING)
+    assert table.offer(adsb([0, 500, -150], [0, 0, 0], ORIGIN, flags=flags), 1.0, None) is None
+    second = adsb([*second_ne, -150], [0, 0, 3.0], ORIGIN, flags=flags)
+    assert table.offer(second, second_s, None) is None
+    _, velocity = only_track(table, second_s)
+    np.testing.assert_allclose(velocity, [*expected_ne, 3.0], atol=0.01)  # its own climb
+    estimated = expected_ne != [0.0, 0.0]
+    assert table.degraded["velocity_from_track"] == (1 if estimated else 0)
+
+
+def test_a_reported_velocity_is_not_replaced_by_the_tracks():
+    table = table_at(ORIGIN)
+    table.offer(adsb([0, 500, -150], [0, -20.0, 0], ORIGIN), 1.0, None)
+    table.offer(adsb([0, 470, -150], [0, -20.0, 0], ORIGIN), 2.0, None)
+    _, velocity = only_track(table, 2.0)
+    np.testing.assert_allclose(velocity, [0.0, -20.0, 0.0], atol=0.01)
+    assert "velocity_from_track" not in table.degraded
+
+
+@pytest.mark.parametrize(
     ("fields", "kept", "problem"),
     [
         pytest.param({"heading": 36000}, [0.0, 0.0, -2.0], "heading_out_of_range", id="hdg-36000"),

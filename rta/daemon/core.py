@@ -751,8 +751,9 @@ class RTACore:
         ``adsb_no_velocity`` and ``adsb_no_vertical_velocity``, or, when the one they
         gave was impossible, ``adsb_heading_out_of_range``, ``adsb_speed_out_of_range``
         and ``adsb_vertical_speed_out_of_range``; those whose climb was taken without its
-        own flag (PX4's) as ``adsb_vertical_velocity_unflagged``; those with a barometric
-        altitude as ``adsb_pressure_altitude``.
+        own flag (PX4's) as ``adsb_vertical_velocity_unflagged``; those whose horizontal
+        velocity came from the track's previous report as ``adsb_velocity_from_track``;
+        those with a barometric altitude as ``adsb_pressure_altitude``.
 
         For the daemon's final log line. Gauges: ``tracks`` and ``tracks_peak`` (the
         traffic table now and at its fullest), ``clock_resets`` (autopilot reboots seen)

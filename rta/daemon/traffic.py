@@ -14,10 +14,11 @@ without valid coordinates or altitude, NaN-free but impossible positions (latitu
 beyond 90 deg, altitude outside [-1 km, 50 km]), a report from the far past, and a new
 track when the table is full and the newcomer is farther away than every track held
 (a flood of far-away addresses cannot push out a nearby intruder). Reports without
-valid heading or speed are kept as tracks with zero velocity in that plane and counted
-as ``no_velocity`` (horizontal) or ``no_vertical_velocity`` (neither the vertical nor
-the horizontal velocity flag: PX4's one flag covers both, see
-:meth:`TrafficTable._velocity_of`); so are reports whose
+valid heading or speed are kept as tracks with zero velocity in that plane (horizontally,
+from the second report on, the displacement since the track's previous report:
+``velocity_from_track``) and counted as ``no_velocity`` (horizontal) or
+``no_vertical_velocity`` (neither the vertical nor the horizontal velocity flag: PX4's one
+flag covers both, see :meth:`TrafficTable._velocity_of`); so are reports whose
 heading or speed is impossible (heading >= 360 deg, speeds faster than any aircraft),
 counted as ``heading_out_of_range``, ``speed_out_of_range`` or
 ``vertical_speed_out_of_range``: their position is still good.
@@ -66,6 +67,9 @@ __all__ = ["TrafficTable", "lacking"]
 _REPORT_ERROR_M = 1000.0
 #: Largest acceleration of a tracked aircraft away from its reported velocity (m/s^2).
 _MAX_ACCELERATION_MPS2 = 50.0
+
+#: Shortest time between two reports of a track for a velocity from their positions (s).
+_MIN_BASELINE_S = 0.5
 
 _NEEDED = mavlink2.ADSB_FLAGS_VALID_COORDS | mavlink2.ADSB_FLAGS_VALID_ALTITUDE
 _HORIZONTAL = mavlink2.ADSB_FLAGS_VALID_HEADING | mavlink2.ADSB_FLAGS_VALID_VELOCITY
@@ -168,7 +172,7 @@ class TrafficTable:
             self.rejected["too_old"] += 1
             return "too_old"
         position = self.origin.to_ned(msg.lat / 1e7, msg.lon / 1e7, msg.altitude / 1000.0)
-        velocity, unknown_speed = self._velocity_of(msg)
+        velocity, unknown_speed, no_horizontal = self._velocity_of(msg)
         if msg.altitude_type != mavlink2.ADSB_ALTITUDE_TYPE_GEOMETRIC:
             self.degraded["pressure_altitude"] += 1
         key = self._key_of(msg.ICAO_address, position, stamp, own_position_ned_m)
@@ -186,6 +190,8 @@ class TrafficTable:
             self.peak = max(self.peak, len(self._rows))
             if key & SECOND_POSITION:
                 self.degraded["two_positions"] += 1
+        elif no_horizontal:
+            self._horizontal_from_track(row, position, stamp, velocity)
         self._position[row] = position
         self._velocity[row] = velocity
         self._stamp[row] = stamp
@@ -246,14 +252,38 @@ class TrafficTable:
             return "altitude_out_of_range"
         return None
 
-    def _velocity_of(self, msg: mavlink2.MAVLink_message) -> tuple[np.ndarray, float]:
-        """The report's NED velocity and how fast the aircraft may move beyond it (m/s).
+    def _horizontal_from_track(
+        self, row: int, position: np.ndarray, stamp: float, velocity: np.ndarray
+    ) -> None:
+        """Fill ``velocity``'s north and east (m/s) from the track's last report, if usable.
+
+        A report without a horizontal velocity used to leave the track standing still
+        between reports, and an intruder whose receiver gave positions only came
+        within 26.7 m of the 30 m radius (a PX4-like client's audit). The displacement
+        since the track's previous report, at least :data:`_MIN_BASELINE_S` earlier and
+        within the time-out, gives it (ADS-B positions are precise to metres: at 1 s,
+        to metres per second); counted as ``velocity_from_track``. The vertical speed is
+        not estimated so: barometric altitudes come in 25 ft steps, 7.6 m/s at 1 s.
+        """
+        dt = stamp - float(self._stamp[row])
+        if not _MIN_BASELINE_S <= dt <= self.timeout_s:
+            return
+        north, east = ((position[:2] - self._position[row, :2]) / dt).tolist()
+        if math.hypot(north, east) > ADSB_MAX_HORIZONTAL_MPS:
+            return  # a jump no aircraft makes: better standing still than flung
+        velocity[0], velocity[1] = north, east
+        self.degraded["velocity_from_track"] += 1
+
+    def _velocity_of(self, msg: mavlink2.MAVLink_message) -> tuple[np.ndarray, float, bool]:
+        """The report's NED velocity, how fast it may be wrong (m/s), no horizontal velocity.
 
         The velocity is zero in a plane the report gives none for, or an impossible one
         (a heading of 360 deg or more, a speed faster than any aircraft: a receiver's
         "unknown" value); the speed beyond it is the fastest speed in those planes (0
         when the report gives both). The position of such a report is still good:
-        refusing it whole left a real intruder out of the filter.
+        refusing it whole left a real intruder out of the filter. The third value says
+        the horizontal velocity is missing or impossible
+        (:meth:`_horizontal_from_track` may give one).
 
         The vertical speed counts as given when either ``VERTICAL_VELOCITY_VALID`` or
         ``VALID_VELOCITY`` is set. PX4 has one velocity flag for both planes and never
@@ -272,6 +302,7 @@ class TrafficTable:
             problem = "heading_out_of_range"
         elif speed > ADSB_MAX_HORIZONTAL_MPS:
             problem = "speed_out_of_range"
+        no_horizontal = problem is not None
         if problem is None:
             heading = math.radians(msg.heading / 100.0)
             velocity[0] = speed * math.cos(heading)
@@ -296,7 +327,7 @@ class TrafficTable:
         if problem is not None or not flagged:
             # for telling two aircraft apart, an unflagged climb may be wrong: allow any
             unknown_speed += ADSB_MAX_VERTICAL_MPS
-        return velocity, unknown_speed
+        return velocity, unknown_speed, no_horizontal
 
     def _new_row(
         self, position: np.ndarray, own_position: np.ndarray | None, t_s: float
