@@ -27,18 +27,11 @@ from rta.filter.nearby import SECOND_POSITION
 from rta.filter.safety_filter import FilterResult
 from sim_autopilot import telemetry
 from sim_autopilot.offboard import OffboardGate
+from tests.support.wire import over_the_wire
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 ENCODER = mavlink2.MAVLink(None, 1, 1)
 ICAO = 0xB20001
-
-
-def over_the_wire(msg, system_id=1, component_id=1):
-    """``msg`` packed by ``system_id/component_id`` and parsed back, as a socket delivers it."""
-    frame = msg.pack(mavlink2.MAVLink(None, system_id, component_id))
-    parsed = mavlink2.MAVLink(None).parse_buffer(frame)
-    assert parsed is not None and len(parsed) == 1, f"{msg.get_type()} did not parse back"
-    return parsed[0]
 
 
 def adsb(position_ned_m, velocity_ned_mps, origin, icao=ICAO, **fields):

@@ -20,6 +20,7 @@ from rta.daemon.core import RTACore
 from rta.daemon.slow_streams import WINDOW_S
 from sim_autopilot import telemetry
 from tests.support.procs import daemon_config, daemon_heard_by
+from tests.support.wire import over_the_wire
 
 CONFIG = "configs/uav-oncoming-25.yaml"
 START_S = 20.0  # longest wait for the daemon to come up (imports, set-up)
@@ -31,57 +32,63 @@ def core_with_origin(mission):
     core = RTACore(mission)
     origin = GeodeticOrigin(mission.origin.lat_deg, mission.origin.lon_deg, mission.origin.alt_m)
     for msg in telemetry.origin_messages(core.encoder, origin, 0):
-        core.handle(from_autopilot(msg))
+        core.handle(over_the_wire(msg))
     return core, origin
 
 
-def from_autopilot(msg):
-    """``msg`` as received from the autopilot 1/1."""
-    wire = mavlink2.MAVLink(None, 1, 1)
-    return wire.parse_char(msg.pack(wire))
-
-
-def step(core, origin, t_ms, with_position):
+def step(core, origin, t_ms, without=()):
+    """The own-state messages of ``t_ms`` but those of types ``without``, then a setpoint."""
     for msg in telemetry.state_messages(core.encoder, t_ms, X, np.zeros(3), 0.45, origin):
-        if with_position or msg.get_type() != "LOCAL_POSITION_NED":
-            core.handle(from_autopilot(msg))
-    setpoint = telemetry.attitude_target(core.encoder, t_ms, X, np.zeros(3), 0.0, core.thrust_map)
-    return core.handle(from_autopilot(setpoint))
+        if msg.get_type() not in without:
+            core.handle(over_the_wire(msg))
+    target = telemetry.attitude_target(core.encoder, t_ms, X, np.zeros(3), 0.0, core.thrust_map)
+    core.handle(over_the_wire(target))
+
+
+NO_POSITION = ("LOCAL_POSITION_NED",)
+ATTITUDE_ONLY = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD")
 
 
 def test_a_stale_position_asks_for_local_position_at_four_per_stale_period():
     mission = load_mission(CONFIG)
     core, origin = core_with_origin(mission)
     assert core.stream_requests() == []
-    step(core, origin, 1000, with_position=True)
+    step(
+        core,
+        origin,
+        1000,
+    )
     assert core.stream_requests() == [], "nothing is asked while the state is fresh"
     for t_ms in range(1020, 1700, STEP_MS):  # position held at 1.0 s: stale from 1.5 s
-        step(core, origin, t_ms, with_position=False)
+        step(core, origin, t_ms, without=NO_POSITION)
     assert core.stream_requests() == [], "holds named it for less than rta.stale_after_s"
     for t_ms in range(1700, 2100, STEP_MS):
-        step(core, origin, t_ms, with_position=False)
+        step(core, origin, t_ms, without=NO_POSITION)
     (request,) = core.stream_requests()
     assert request.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
     assert (request.target_system, request.target_component) == (1, 1)
     assert round(request.param1) == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
     assert request.param2 == pytest.approx(mission.rta.stale_after_s / 4.0 * 1e6)
     assert core.counters["stream_requested"] == 1
-    step(core, origin, 2100, with_position=True)
+    step(
+        core,
+        origin,
+        2100,
+    )
     assert core.stream_requests() == [], "fresh now: the stream came at last"
     for t_ms in range(2120, 2120 + round(WINDOW_S * 1000) + 200, STEP_MS):
-        step(core, origin, t_ms, with_position=True)
+        step(
+            core,
+            origin,
+            t_ms,
+        )
     assert core.stream_requests() == []
 
 
 def test_streams_missing_for_a_stale_period_are_asked_for():
     core, origin = core_with_origin(load_mission(CONFIG))
-    for t_ms in range(1000, 1600, STEP_MS):  # ATTITUDE and setpoints only
-        attitude = telemetry.state_messages(core.encoder, t_ms, X, np.zeros(3), 0.45, origin)[0]
-        core.handle(from_autopilot(attitude))
-        setpoint = telemetry.attitude_target(
-            core.encoder, t_ms, X, np.zeros(3), 0.0, core.thrust_map
-        )
-        core.handle(from_autopilot(setpoint))
+    for t_ms in range(1000, 1600, STEP_MS):
+        step(core, origin, t_ms, without=ATTITUDE_ONLY)
     asked = {round(r.param1) for r in core.stream_requests()}
     assert asked == {mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_VFR_HUD}
 
@@ -90,27 +97,24 @@ def test_a_stream_late_only_at_start_up_is_not_slowed_down():
     """A setpoint before the first VFR_HUD held the daemon "not received" for a moment,
     and it asked a 10 Hz VFR_HUD down to 8 Hz (a re-audit with a PX4-like client)."""
     core, origin = core_with_origin(load_mission(CONFIG))
-    attitude = telemetry.state_messages(core.encoder, 1000, X, np.zeros(3), 0.45, origin)[0]
-    core.handle(from_autopilot(attitude))
-    setpoint = telemetry.attitude_target(core.encoder, 1000, X, np.zeros(3), 0.0, core.thrust_map)
-    core.handle(from_autopilot(setpoint))
+    step(core, origin, 1000, without=ATTITUDE_ONLY)
     assert core.counters["held_no_state"] == 1
     for t_ms in range(1020, 3000, STEP_MS):
-        step(core, origin, t_ms, with_position=True)
+        step(
+            core,
+            origin,
+            t_ms,
+        )
     assert core.stream_requests() == []
 
 
 def test_an_autopilot_that_refuses_the_command_is_not_asked_again(caplog):
     core, origin = core_with_origin(load_mission(CONFIG))
-    for t_ms in range(1000, 1600, STEP_MS):
-        attitude = telemetry.state_messages(core.encoder, t_ms, X, np.zeros(3), 0.45, origin)[0]
-        core.handle(from_autopilot(attitude))
-    setpoint = telemetry.attitude_target(core.encoder, 1600, X, np.zeros(3), 0.0, core.thrust_map)
-    for t_ms in (1000, 1600):
-        core.handle(from_autopilot(stamped(setpoint, t_ms)))
+    for t_ms in range(1000, 1620, STEP_MS):  # setpoints held "no position, airspeed" 0.6 s
+        step(core, origin, t_ms, without=ATTITUDE_ONLY)
 
     def refusal(target_component):
-        return from_autopilot(
+        return over_the_wire(
             core.encoder.command_ack_encode(
                 mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
                 mavlink2.MAV_RESULT_UNSUPPORTED,
@@ -131,12 +135,6 @@ def test_an_autopilot_that_refuses_the_command_is_not_asked_again(caplog):
     assert core.stream_requests() == []
     assert core.counters["stream_request_refused"] == 1
     assert any("refused MAV_CMD_SET_MESSAGE_INTERVAL" in r.getMessage() for r in caplog.records)
-
-
-def stamped(setpoint, t_ms):
-    """The same ATTITUDE_TARGET stamped ``t_ms``."""
-    setpoint.time_boot_ms = t_ms
-    return setpoint
 
 
 @pytest.mark.loopback

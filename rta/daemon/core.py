@@ -82,11 +82,7 @@ log = logging.getLogger("rta.daemon")
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
 #: MAVLink ids of the own-state streams the filter needs.
-_STREAM_IDS = {
-    "ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
-    "LOCAL_POSITION_NED": mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-    "VFR_HUD": mavlink2.MAVLINK_MSG_ID_VFR_HUD,
-}
+_STREAM_IDS = {kind: getattr(mavlink2, f"MAVLINK_MSG_ID_{kind}") for kind in PART_OF}
 #: What a refused ATTITUDE_TARGET's reason means, for the STATUSTEXT (at most 32 bytes).
 _SETPOINT_PROBLEMS = {
     "setpoint_without_rates": "rates or thrust flagged ignored",
@@ -191,7 +187,7 @@ class RTACore:
         self._hold_announced = False
         self._newest_setpoint_ms: int | None = None
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
-        self._echo = EchoCheck()
+        self._echo = EchoCheck(*mission.vehicle.input_box())
         self._slow_streams = SlowStreams(mission.rta.stale_after_s)
         self._last_infeasible_ms: int | None = None
         self._intervening = False
@@ -547,8 +543,7 @@ class RTACore:
         self.filter_times.add(time.perf_counter() - started)
         self.counters["setpoints_answered"] += 1
         self.last_answer = Answer(setpoint, result)
-        box = self.filter.settings
-        self._echo.commanded(setpoint.u_des, result.u, box.u_min, box.u_max)
+        self._echo.commanded(setpoint.u_des, result.u)
         return [self._command(setpoint, sample.x, result), *self._reports(setpoint, result)]
 
     def _command(

@@ -26,26 +26,30 @@ _FLOAT32_PAIR = struct.Struct("<2f")
 
 
 class EchoCheck:
-    """Compares each ATTITUDE_TARGET's rates with the last command that changed them."""
+    """Compares each ATTITUDE_TARGET's rates with the last command that changed them.
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    u_min, u_max : numpy.ndarray, shape (3,)
+        The input box ``[A_T, P, Q]`` (the vehicle's), whose rate bounds are not compared.
+    """
+
+    def __init__(self, u_min: np.ndarray, u_max: np.ndarray) -> None:
+        _, self._p_lo, self._q_lo = u_min.tolist()
+        _, self._p_hi, self._q_hi = u_max.tolist()
         self._changed: tuple[float, float] | None = None
         #: Setpoints in a row that repeated a command.
         self.in_a_row = 0
 
-    def commanded(
-        self, u_des: np.ndarray, u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
-    ) -> None:
-        """Note a command ``u`` for ``u_des`` (``[A_T, P, Q]``, inside ``[u_min, u_max]``).
+    def commanded(self, u_des: np.ndarray, u: np.ndarray) -> None:
+        """Note a command ``u`` for ``u_des`` (``[A_T, P, Q]``, inside the box).
 
         Its rates are kept if it changed them and neither is at a bound. On floats: this
         runs for every setpoint answered.
         """
         _, p, q = u.tolist()
-        _, p_lo, q_lo = u_min.tolist()
-        _, p_hi, q_hi = u_max.tolist()
         rates = _on_the_wire(p, q)
-        inside = p_lo < p < p_hi and q_lo < q < q_hi
+        inside = self._p_lo < p < self._p_hi and self._q_lo < q < self._q_hi
         changed = rates != _on_the_wire(*u_des.tolist()[1:3])
         self._changed = rates if inside and changed else None
 

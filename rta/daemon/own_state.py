@@ -301,18 +301,17 @@ class OwnState:
         ``kind`` is a key of :data:`PART_OF`; minus infinity if none came since the start
         or the last reboot.
         """
-        part = {
-            "ATTITUDE": self._attitude,
-            "LOCAL_POSITION_NED": self._position,
-            "VFR_HUD": self._airspeed,
-        }[kind]
+        part = self._parts()[kind]
         return -math.inf if part is None else part[0]
 
     def missing(self) -> list[str]:
         """The own-state messages not received since the start (or the last reboot)."""
-        parts = (
-            ("ATTITUDE", self._attitude),
-            ("LOCAL_POSITION_NED", self._position),
-            ("VFR_HUD", self._airspeed),
-        )
-        return [kind for kind, part in parts if part is None]
+        return [kind for kind, part in self._parts().items() if part is None]
+
+    def _parts(self) -> dict[str, tuple | None]:
+        """Each own-state message type's newest content, vehicle time first, or None."""
+        return {
+            "ATTITUDE": self._attitude,
+            "LOCAL_POSITION_NED": self._position,
+            "VFR_HUD": self._airspeed,
+        }
