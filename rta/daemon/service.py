@@ -4,8 +4,9 @@ Life cycle: :meth:`RTADaemon.run` opens the link, announces itself (HEARTBEAT, t
 ONBOARD_CONTROLLER, autopilot INVALID, component 191 by default), then loops: read
 the link, hand each message to the :class:`~rta.daemon.core.RTACore` and send its
 replies, and do the periodic work (heartbeat, autopilot watchdog, track expiry)
-until a stop is requested (signal handlers only call :meth:`request_stop`); then it
-closes the link and the logs.
+until a stop is requested (signal handlers only call :meth:`request_stop`, which also
+ends a wait for input at once: :mod:`mavio.wakeup`); then it closes the link and the
+logs.
 
 The heartbeat goes out once a second, and every 0.1 s until the autopilot is first
 heard: an autopilot listening on ``udpin`` learns where the daemon is from what it
@@ -61,6 +62,7 @@ from fixedwing.errors import ConfigError
 from fixedwing.mission import Mission
 from mavio import MavEndpoint, TlogWriter
 from mavio.busypoll import BusyWindow
+from mavio.wakeup import Wakeup
 from rta.daemon.core import RTACore
 from rta.daemon.logs import InterventionLog
 from rta.daemon.timing import AnswerTimes
@@ -205,6 +207,7 @@ class RTADaemon:
                     f"{exc.strerror or exc}"
                 ) from exc
         self._stop = False
+        self._wakeup = Wakeup()
         self._last_heartbeat = -math.inf
         self._last_check = -math.inf
         self._last_origin_request = -math.inf
@@ -216,8 +219,9 @@ class RTADaemon:
         self._answer_times = AnswerTimes()
 
     def request_stop(self) -> None:
-        """Ask the loop to end (safe from a signal handler)."""
+        """Ask the loop to end, at once if it is waiting (safe from a signal handler)."""
         self._stop = True
+        self._wakeup.wake()
 
     def run(self) -> None:
         """Serve until :meth:`request_stop`."""
@@ -237,31 +241,31 @@ class RTADaemon:
         try:
             while not self._stop:
                 self._periodic()
-                timeout = busy.timeout(_POLL_S)
-                if self.upstream is None:
-                    messages = self.link.poll(timeout)
-                    for msg in messages:
-                        self._receive(msg)
-                    heard = bool(messages)
-                else:
-                    heard = self._poll_both(self.upstream, timeout)
-                if heard:
+                if self._poll(busy.timeout(_POLL_S)):
                     busy.open()
         finally:
             self.close()
 
-    def _poll_both(self, upstream: MavEndpoint, timeout_s: float) -> bool:
-        """Wait up to ``timeout_s`` for either link, then read both; True if anything came."""
+    def _poll(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for input on either link or a stop, then read both.
+
+        True if any message came. A stop request ends the wait at once (:mod:`mavio.wakeup`).
+        """
+        waits = [self.link.fileno(), self._wakeup.fileno()]
+        if self.upstream is not None:
+            waits.append(self.upstream.fileno())
         try:
-            select.select([self.link.fileno(), upstream.fileno()], [], [], timeout_s)
+            select.select(waits, [], [], timeout_s)
         except (OSError, ValueError):
             time.sleep(timeout_s)  # each endpoint's own poll counts the failure
         messages = self.link.poll(0.0)
         for msg in messages:
             self._receive(msg)
-        upstream_messages = upstream.poll(0.0)
+        if self.upstream is None:
+            return bool(messages)
+        upstream_messages = self.upstream.poll(0.0)
         for msg in upstream_messages:
-            self._receive_upstream(msg, upstream)
+            self._receive_upstream(msg, self.upstream)
         return bool(messages or upstream_messages)
 
     def close(self) -> None:
@@ -269,6 +273,7 @@ class RTADaemon:
         self.link.close()
         if self.upstream is not None:
             self.upstream.close()
+        self._wakeup.close()
         if self._tlog is not None:
             self._tlog.close()
         if self._interventions is not None:

@@ -127,6 +127,8 @@ def machine_info() -> dict:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "python_implementation": platform.python_implementation(),
+        # without cached bytecode every process compiles the project's modules as it starts
+        "bytecode_cache": not sys.flags.dont_write_bytecode,
         "packages": {name: package_version(name) for name in _PACKAGES},
         "git_commit": _git("rev-parse", "HEAD"),
         "git_dirty": None if status is None else bool(status),

@@ -131,6 +131,7 @@ def _machine(doc: dict) -> str:
         ["Load average at the end", ", ".join(str(v) for v in m["load_average"])],
         ["OS", m["platform"]],
         ["Python", f"{m['python']} ({m['python_implementation']})"],
+        ["Bytecode cache", _bytecode_cache(m.get("bytecode_cache"))],
         [
             "numpy / piqp / pymavlink",
             f"{pk.get('numpy')} / {pk.get('piqp')} / {pk.get('pymavlink')}",
@@ -149,6 +150,15 @@ def _machine(doc: dict) -> str:
         ["wall time of the run", f"{m.get('wall_s')} s"],
     ]
     return table(["", ""], rows, right=set())
+
+
+def _bytecode_cache(written: bool | None) -> str:
+    """Whether the run's processes could cache compiled modules (start-up times depend on it)."""
+    if written is None:
+        return "not recorded"
+    if written:
+        return "written (as after an installation)"
+    return "off (`PYTHONDONTWRITEBYTECODE`): each process compiled the project's modules"
 
 
 def _busy(busy: dict | None) -> str:
