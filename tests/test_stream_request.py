@@ -13,11 +13,15 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+import rta.daemon.service as service
 from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from mavio import MavEndpoint
+from rta.daemon import DaemonOptions, RTADaemon
 from rta.daemon.core import RTACore
+from rta.daemon.own_state import CLOCK_JUMP_SILENCE_S
 from rta.daemon.slow_streams import WINDOW_S
+from rta.loopback import free_udp_port
 from sim_autopilot import telemetry
 from tests.support.procs import daemon_config, daemon_heard_by
 from tests.support.wire import over_the_wire
@@ -53,11 +57,7 @@ def test_a_stale_position_asks_for_local_position_at_four_per_stale_period():
     mission = load_mission(CONFIG)
     core, origin = core_with_origin(mission)
     assert core.stream_requests() == []
-    step(
-        core,
-        origin,
-        1000,
-    )
+    step(core, origin, 1000)
     assert core.stream_requests() == [], "nothing is asked while the state is fresh"
     for t_ms in range(1020, 1700, STEP_MS):  # position held at 1.0 s: stale from 1.5 s
         step(core, origin, t_ms, without=NO_POSITION)
@@ -70,18 +70,10 @@ def test_a_stale_position_asks_for_local_position_at_four_per_stale_period():
     assert round(request.param1) == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
     assert request.param2 == pytest.approx(mission.rta.stale_after_s / 4.0 * 1e6)
     assert core.counters["stream_requested"] == 1
-    step(
-        core,
-        origin,
-        2100,
-    )
+    step(core, origin, 2100)
     assert core.stream_requests() == [], "fresh now: the stream came at last"
     for t_ms in range(2120, 2120 + round(WINDOW_S * 1000) + 200, STEP_MS):
-        step(
-            core,
-            origin,
-            t_ms,
-        )
+        step(core, origin, t_ms)
     assert core.stream_requests() == []
 
 
@@ -100,11 +92,7 @@ def test_a_stream_late_only_at_start_up_is_not_slowed_down():
     step(core, origin, 1000, without=ATTITUDE_ONLY)
     assert core.counters["held_no_state"] == 1
     for t_ms in range(1020, 3000, STEP_MS):
-        step(
-            core,
-            origin,
-            t_ms,
-        )
+        step(core, origin, t_ms)
     assert core.stream_requests() == []
 
 
@@ -135,6 +123,34 @@ def test_an_autopilot_that_refuses_the_command_is_not_asked_again(caplog):
     assert core.stream_requests() == []
     assert core.counters["stream_request_refused"] == 1
     assert any("refused MAV_CMD_SET_MESSAGE_INTERVAL" in r.getMessage() for r in caplog.records)
+
+
+def test_a_rebooted_autopilot_is_asked_again_after_a_refusal():
+    """A reboot can bring other firmware or settings: the refusal was the old one's."""
+    core, origin = core_with_origin(load_mission(CONFIG))
+    for t_ms in range(1000, 1620, STEP_MS):
+        step(core, origin, t_ms, without=ATTITUDE_ONLY)
+    assert core.stream_requests()
+    core.handle(
+        over_the_wire(
+            core.encoder.command_ack_encode(
+                mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink2.MAV_RESULT_UNSUPPORTED, 0, 0, 1, 191
+            )
+        )
+    )
+    assert core.stream_requests() == []
+    for t_ms in range(1620, 8000, STEP_MS):
+        step(core, origin, t_ms)
+    time.sleep(CLOCK_JUMP_SILENCE_S)  # a rebooting autopilot is silent for a moment
+    for t_ms in range(200, 1000, STEP_MS):  # the clock went back: a reboot
+        step(core, origin, t_ms, without=ATTITUDE_ONLY)
+    assert core.own.clock_resets == 1
+    for msg in telemetry.origin_messages(core.encoder, origin, 1000):  # the new boot's origin
+        core.handle(over_the_wire(msg))
+    for t_ms in range(1000, 1620, STEP_MS):
+        step(core, origin, t_ms, without=ATTITUDE_ONLY)
+    asked = {round(r.param1) for r in core.stream_requests()}
+    assert asked == {mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_VFR_HUD}
 
 
 @pytest.mark.loopback
@@ -187,3 +203,24 @@ def test_the_daemon_gets_a_one_hertz_position_stream_raised_and_stops_holding(tm
     late = [t for t in range(first_ms + 1000, 10_000 + 400 * STEP_MS, STEP_MS)]
     missing = sorted(set(late) - set(answered))
     assert len(missing) <= 3, f"setpoints still held after the request: {missing[:10]}"
+
+
+def test_the_daemon_sends_stream_requests_at_most_every_two_seconds(monkeypatch):
+    """The README's "every 2 s while so": the core would ask at every pass of the loop."""
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    daemon = RTADaemon(load_mission(CONFIG), DaemonOptions(autopilot_url=url))
+    request = daemon.core.encoder.command_long_encode(
+        1, 1, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 32, 125000, 0, 0, 0, 0, 0
+    )
+    monkeypatch.setattr(daemon.core, "stream_requests", lambda: [request])
+    sent = []
+    monkeypatch.setattr(daemon, "_send", lambda msg, answer_started_s=None: sent.append(msg))
+    wall_s = [1000.0]
+    monkeypatch.setattr(service.time, "monotonic", lambda: wall_s[0])
+    try:
+        for _ in range(41):  # 0 to 10 s of wall time, a pass every 0.25 s
+            daemon._periodic()
+            wall_s[0] += 0.25
+    finally:
+        daemon.close()
+    assert sum(msg is request for msg in sent) == 6  # at 0, 2, 4, 6, 8 and 10 s

@@ -237,6 +237,8 @@ class RTACore:
                 self.origin = self.filter = self.origin_source = None
                 self._origin_check.reset()
                 self._newest_setpoint_ms = None
+                # the refusal, and the holds that named streams, were the old boot's
+                self._slow_streams = SlowStreams(self.mission.rta.stale_after_s)
         if kind in _OWN_STATE_TYPES:
             if not self.own.offer(msg):
                 self.count("bad_own_state", f"{kind} rejected: {dict(self.own.rejected)}")
@@ -678,7 +680,7 @@ class RTACore:
         ]
 
     def _command_ack(self, msg: mavlink2.MAVLink_message) -> None:
-        """An autopilot that refuses MAV_CMD_SET_MESSAGE_INTERVAL is not asked again.
+        """An autopilot refusing MAV_CMD_SET_MESSAGE_INTERVAL is not asked again till it reboots.
 
         Only an answer to the daemon's own request counts: after one was sent, and
         addressed to the daemon or to nobody in particular (inline, the controller's own
@@ -694,7 +696,8 @@ class RTACore:
             return
         if not self._slow_streams.refused:
             log.warning(
-                "the autopilot refused MAV_CMD_SET_MESSAGE_INTERVAL (%s): not asked again; "
+                "the autopilot refused MAV_CMD_SET_MESSAGE_INTERVAL (%s): not asked again until "
+                "it restarts; "
                 "stream ATTITUDE, LOCAL_POSITION_NED and VFR_HUD at four per "
                 "rta.stale_after_s from its own settings",
                 mavlink2.enums["MAV_RESULT"][msg.result].name

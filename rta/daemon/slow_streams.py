@@ -11,8 +11,8 @@ four per ``rta.stale_after_s``, when all of these hold:
   start-up (a setpoint came before the first VFR_HUD) is not asked for, which would slow
   down a stream already faster than the request (the re-audit's finding);
 - its newest message is older than the interval asked for, now;
-- the autopilot has not refused the command (it answers UNSUPPORTED or DENIED): then
-  the holds alone say what is missing.
+- the autopilot has not refused the command (it answers UNSUPPORTED or DENIED) since
+  it last rebooted: then the holds alone say what is missing.
 """
 
 import math
