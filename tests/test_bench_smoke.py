@@ -163,24 +163,29 @@ def test_daemon_stop_line_is_parsed(bench):
 
 
 @pytest.mark.loopback
-@pytest.mark.parametrize("busy_poll_s", [0.0, 0.025])
-def test_probe_measures_the_daemon_over_loopback(bench, busy_poll_s):
-    result = bench.daemon.run_condition(
-        "daemon", 100.0, 5, duration_s=0.4, warmup_s=0.6, busy_poll_s=busy_poll_s
-    )
-    assert result["busy_poll_s"] == busy_poll_s
-    if busy_poll_s:  # input every 10 ms inside a 25 ms window: the daemon never waits
-        assert result["peer_cpu_fraction"] > 0.5
-    assert result["setpoints_sent"] > 0
-    assert result["answered"] + result["dropped"] == result["setpoints_sent"]
-    assert result["daemon"] is not None, "the daemon's final log line was not found"
-    assert "rx_datagrams" in result["daemon"]["link"]
-    own = result["daemon"]["core"]
-    assert 0 < own["answer_us_median"] <= own["answer_us_p99"] <= own["answer_us_max"]
-    assert 0 < own["filter_us_median"] <= own["filter_us_p99"] <= own["filter_us_max"]
-    assert own["filter_us_median"] <= own["answer_us_median"]
-    assert result["datagrams_lost"] is not None
-    assert result["latency_us"]["n"] == result["answered"]
+def test_probe_measures_the_daemon_over_loopback(bench):
+    results = {
+        busy_poll_s: bench.daemon.run_condition(
+            "daemon", 100.0, 5, duration_s=0.4, warmup_s=0.6, busy_poll_s=busy_poll_s
+        )
+        for busy_poll_s in (0.0, 0.025)
+    }
+    for busy_poll_s, result in results.items():
+        assert result["busy_poll_s"] == busy_poll_s
+        assert result["setpoints_sent"] > 0
+        assert result["answered"] + result["dropped"] == result["setpoints_sent"]
+        assert result["daemon"] is not None, "the daemon's final log line was not found"
+        assert "rx_datagrams" in result["daemon"]["link"]
+        own = result["daemon"]["core"]
+        assert 0 < own["answer_us_median"] <= own["answer_us_p99"] <= own["answer_us_max"]
+        assert 0 < own["filter_us_median"] <= own["filter_us_p99"] <= own["filter_us_max"]
+        assert own["filter_us_median"] <= own["answer_us_median"]
+        assert result["datagrams_lost"] is not None
+        assert result["latency_us"]["n"] == result["answered"]
+    # input every 10 ms inside a 25 ms window: the daemon never waits, and takes what CPU
+    # it is given (a ratio: on a loaded machine it is given less than a whole one)
+    spinning, waiting = (results[s]["peer_cpu_fraction"] for s in (0.025, 0.0))
+    assert spinning > 2.0 * waiting, (spinning, waiting)
 
 
 def test_cli_writes_report_json_and_plot(bench, tmp_path):
