@@ -541,6 +541,8 @@ def load_mission(path: str | Path) -> Mission:
         The file cannot be read, is not YAML, or breaks the contract; the message
         lists every problem with its key path.
     """
+    if not str(path):  # Path("") is ".", which names the working folder
+        raise ConfigError("the mission file name is empty")
     path = Path(path)
     try:
         with path.open("rb") as file:

@@ -1,7 +1,9 @@
 """The ``rta`` command line (DESIGN.md section 9).
 
 Library code only gets loggers; this module configures logging and turns errors
-into exit codes: 0 success, 1 the run itself failed, 2 bad usage or configuration.
+into exit codes: 0 success, 1 the run itself failed, 2 bad usage or configuration, and
+128 + the signal's number (130, 143) for a flight that SIGINT or SIGTERM ended early,
+whose partial result is still written and printed (:mod:`rta.stop_signals`).
 """
 
 import argparse
@@ -17,6 +19,7 @@ from pathlib import Path
 from fixedwing.errors import ConfigError, FixedWingError
 from fixedwing.mission import FILTER_NAMES, Mission, load_mission
 from mavio import SigningError
+from rta.stop_signals import StopSignals
 
 __all__ = ["main"]
 
@@ -63,12 +66,17 @@ def _print_result(result: dict) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from rta.sim.closed_loop import simulate
+    from sim_autopilot.cli import check_url
     from sim_autopilot.metrics import write_result
 
     _check_outputs(args)
     mission = _mission(args)
+    for key in ("autopilot_url", "rta_url"):  # opened by nothing here, but the file is shared
+        check_url(getattr(mission.mavlink, key), f"{args.config}: mavlink.{key}")
     plot = args.plot is not None
-    run = simulate(mission, keep_steps=plot, keep_trace=plot)
+    with StopSignals() as stop:
+        run = simulate(mission, keep_steps=plot, keep_trace=plot, stop=stop.requested)
+    _note_stop(stop, run.result)
     if args.result is not None:
         write_result(run.result, args.result)
         log.info("result written to %s", args.result)
@@ -77,7 +85,22 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
         plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot)
         log.info("plot written to %s", args.plot)
-    return _print_result(run.result)
+    return _stopped_code(stop, _print_result(run.result))
+
+
+def _note_stop(stop: StopSignals, result: dict) -> None:
+    """Say that a signal ended the flight early, and what the result then covers."""
+    if stop.requested():
+        log.warning(
+            "stopped by %s after %.1f s of flight: the result is partial (completed: false)",
+            stop.name,
+            result["duration_s"],
+        )
+
+
+def _stopped_code(stop: StopSignals, code: int) -> int:
+    """``code``, or 128 + the signal's number for a run a signal ended early that went well."""
+    return stop.exit_code if stop.requested() and code == 0 else code
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:
@@ -117,37 +140,33 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Terminated(Exception):
-    """SIGTERM arrived: unwind, so that what the command started is stopped."""
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise _Terminated
-
-
 def _cmd_loopback(args: argparse.Namespace) -> int:
-    import signal
-
-    from rta.loopback import loopback_command
+    from rta.loopback import LoopbackError, loopback_command
     from sim_autopilot.cli import signing_key_for
-
-    # SIGTERM would end this process on the spot and leave both children running
-    signal.signal(signal.SIGTERM, _raise_terminated)
 
     _check_outputs(args)
     if args.log_dir is not None:
         _check_log_dir(args.log_dir)
     mission = _mission(args)
     signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
-    result = loopback_command(
-        mission,
-        Path(args.result) if args.result is not None else None,
-        Path(args.plot) if args.plot is not None else None,
-        lockstep=_loopback_lockstep(args, mission),
-        speed=args.speed,
-        log_dir=Path(args.log_dir) if args.log_dir is not None else None,
-    )
-    return _print_result(result)
+    with StopSignals() as stop:  # from here on a signal ends the flight, keeping its result
+        try:
+            result = loopback_command(
+                mission,
+                Path(args.result) if args.result is not None else None,
+                Path(args.plot) if args.plot is not None else None,
+                lockstep=_loopback_lockstep(args, mission),
+                speed=args.speed,
+                log_dir=Path(args.log_dir) if args.log_dir is not None else None,
+                stop=stop,
+            )
+        except LoopbackError as exc:
+            if not stop.requested():
+                raise
+            log.error("%s", exc)
+            return stop.exit_code
+    _note_stop(stop, result)
+    return _stopped_code(stop, _print_result(result))
 
 
 def _log_dir(name: str) -> Path:
@@ -185,7 +204,12 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rta", description="Collision-cone CBF run-time assurance for fixed-wing UAVs."
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="debug logging: every setpoint's answer and every new ADS-B track",
+    )
     commands = parser.add_subparsers(dest="command", required=True)
 
     sim = commands.add_parser("sim", help="closed loop in one process, no sockets")
@@ -253,6 +277,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
-    except _Terminated:
-        log.error("stopped by SIGTERM")
-        return 128 + 15

@@ -7,11 +7,15 @@ without blocking for :data:`~mavio.busypoll.LOCKSTEP_WINDOW_S` after each messag
 (:mod:`mavio.busypoll`; the daemon with ``--busy-poll``, the autopilot by its lockstep
 default). The command waits for the autopilot to finish the flight
 (bounded by a time-out), stops the daemon by its process id, and returns the
-autopilot's ground-truth result.
+autopilot's ground-truth result. Stopped early by SIGINT or SIGTERM
+(:class:`~rta.stop_signals.StopSignals`), it stops the autopilot first, which ends its
+flight and writes its result as far as it flew (``completed`` false).
 """
 
 import json
 import logging
+import os
+import select
 import signal
 import socket
 import subprocess
@@ -26,6 +30,8 @@ import yaml
 from fixedwing.errors import FixedWingError
 from fixedwing.mission import Mission
 from mavio.busypoll import lockstep_window_s
+from mavio.wakeup import Wakeup
+from rta.stop_signals import StopSignals
 from sim_autopilot.cli import DEFAULT_LOCKSTEP_WAIT_S
 from sim_autopilot.metrics import write_result
 
@@ -43,6 +49,8 @@ __all__ = [
 log = logging.getLogger("rta.loopback")
 
 _STOP_GRACE_S = 5.0
+#: Period of the wait for a child's exit where the OS has no process descriptors (s).
+_EXIT_POLL_S = 0.01
 
 
 class LoopbackError(FixedWingError, RuntimeError):
@@ -122,8 +130,13 @@ def run_loopback(
     log_dir: Path | None = None,
     trace: bool = False,
     timeout_s: float | None = None,
+    stop: StopSignals | None = None,
 ) -> LoopbackRun:
-    """Fly ``mission`` with both processes on loopback UDP; see the module docstring."""
+    """Fly ``mission`` with both processes on loopback UDP; see the module docstring.
+
+    With ``stop``, a SIGINT or SIGTERM ends the flight early: the autopilot is stopped by
+    its process id and its result, ``completed`` false, is returned as any other.
+    """
     port = free_udp_port()
     link = mission.mavlink.model_copy(
         update={"autopilot_url": f"udpin:127.0.0.1:{port}", "rta_url": f"udpout:127.0.0.1:{port}"}
@@ -150,14 +163,18 @@ def run_loopback(
             autopilot = subprocess.Popen(
                 autopilot_cmd, stdout=subprocess.DEVNULL, stderr=autopilot_log
             )
-            try:
-                code = autopilot.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired as exc:
+            ended = _wait_exit(autopilot, timeout_s, None if stop is None else stop.wakeup)
+            stopped = stop is not None and stop.requested()
+            if not ended and not stopped:
                 raise LoopbackError(
                     f"the flight did not end within {timeout_s:.0f} s"
                     + _tail(log_dir / "autopilot.log")
-                ) from exc
-            if code != 0 or not result_path.exists():
+                )
+            # at once if the flight ended; stopped early, it ends it and writes what it flew
+            code = _stop(autopilot)
+            if stopped and not result_path.exists():
+                raise LoopbackError(f"stopped by {stop.name} before the flight began: no result")
+            if (code != 0 and not stopped) or not result_path.exists():
                 raise LoopbackError(
                     f"sim-autopilot exited with code {code}" + _tail(log_dir / "autopilot.log")
                 )
@@ -185,17 +202,45 @@ def _stop(process: subprocess.Popen) -> int:
     """Stop one child by its process id: SIGTERM, then SIGKILL after a grace period."""
     if process.poll() is None:
         process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(timeout=_STOP_GRACE_S)
-        except subprocess.TimeoutExpired:
+        if not _wait_exit(process, _STOP_GRACE_S):
             log.warning("process %d did not stop on SIGTERM: killing it", process.pid)
             process.kill()
-            process.wait()
-    return process.returncode
+    return process.wait()
+
+
+def _wait_exit(process: subprocess.Popen, timeout_s: float, wakeup: Wakeup | None = None) -> bool:
+    """Wait up to ``timeout_s`` for ``process`` to exit, or for ``wakeup``; True if it exited.
+
+    Linux's process descriptor turns readable the moment the child exits, where
+    ``Popen.wait`` with a time-out polls with sleeps of up to 50 ms: a loopback flight
+    was noticed to have ended 25 ms late on average. Elsewhere it polls every 10 ms.
+    """
+    if process.poll() is not None:
+        return True
+    waits = [] if wakeup is None else [wakeup.fileno()]
+    try:
+        pidfd = os.pidfd_open(process.pid)
+    except (AttributeError, OSError):  # no pidfd_open (not Linux 5.3 or later)
+        deadline = time.monotonic() + timeout_s
+        while process.poll() is None:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0 or (waits and select.select(waits, [], [], 0.0)[0]):
+                return False
+            time.sleep(min(remaining, _EXIT_POLL_S))
+        return True
+    try:
+        select.select([pidfd, *waits], [], [], timeout_s)
+    finally:
+        os.close(pidfd)
+    return process.poll() is not None
 
 
 def loopback_command(mission: Mission, result: Path | None, plot: Path | None, **options) -> dict:
-    """What ``rta loopback`` does: run, write the result, plot; returns the result."""
+    """What ``rta loopback`` does: run, write the result, plot; returns the result.
+
+    ``options`` go to :func:`run_loopback` (``stop`` among them: a flight stopped early
+    is written and plotted as far as it went).
+    """
     with tempfile.TemporaryDirectory(prefix="rta-loopback-") as tmp:
         started = time.monotonic()
         run = run_loopback(mission, Path(tmp), trace=plot is not None, **options)

@@ -1,7 +1,9 @@
 """The ``sim-autopilot`` command line (DESIGN.md section 9).
 
-Exit codes: 0 the flight ended (or was stopped) and its result was written, 1 the
-run failed (for example the link could not be opened), 2 bad usage or configuration.
+Exit codes: 0 the flight ended and its result was written, 1 the run failed (for
+example the link could not be opened), 2 bad usage or configuration, 128 + the signal's
+number (130, 143) when SIGINT or SIGTERM ended the flight early: its result is still
+written, with ``completed`` false.
 """
 
 import argparse
@@ -90,7 +92,9 @@ def _parser() -> argparse.ArgumentParser:
         help="after sending a step, read without blocking for this long before waiting "
         f"(default {LOCKSTEP_WINDOW_S:g} in lockstep with two CPUs or more, else 0)",
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument(
+        "-v", "--verbose", action="store_true", help="debug logging: every setpoint refused"
+    )
     return parser
 
 
@@ -150,8 +154,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (FixedWingError, OSError) as exc:
         log.error("%s", exc)
         return 1
+    stopped_by: list[int] = []  # the signals that asked the flight to end
+
+    def stop(signum: int, frame: object) -> None:
+        stopped_by.append(signum)
+        autopilot.request_stop()
+
     for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: autopilot.request_stop())
+        signal.signal(signum, stop)
     # everything built so far lives as long as the process: keep it out of the collector's
     # scans, so that a full collection cannot stall a step and the exit does not walk it
     gc.collect()
@@ -169,4 +179,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         k: result[k] for k in ("scenario", "collision", "min_separation_m", "failsafe_events")
     }
     log.info("flight ended: %s", json.dumps(summary))
+    if stopped_by and not result["completed"]:
+        name = signal.Signals(stopped_by[0]).name
+        log.warning(
+            "stopped by %s after %.1f s of flight: the result is partial (completed: false)",
+            name,
+            result["duration_s"],
+        )
+        return 128 + stopped_by[0]
     return 0

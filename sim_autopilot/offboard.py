@@ -12,6 +12,7 @@ The RTA is in control while its last accepted setpoint is younger than
 autopilot flies its own setpoints and counts one failsafe event.
 """
 
+import logging
 import math
 from collections import Counter
 from dataclasses import dataclass
@@ -23,6 +24,8 @@ from fixedwing.mission import Mission
 from fixedwing.thrust import ThrustMap
 
 __all__ = ["OffboardGate", "Transition"]
+
+log = logging.getLogger("sim_autopilot")
 
 _RATE_IGNORE_BITS = (
     mavlink2.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -99,6 +102,13 @@ class OffboardGate:
         self.last_rejection = reason
         if reason is not None:
             self.rejected[reason] += 1
+            log.debug(
+                "SET_ATTITUDE_TARGET from %d/%d at %.3f s refused: %s",
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                now_s,
+                reason,
+            )
             return False
         self._command = np.array(
             [self.thrust_map.accel_from_thrust(msg.thrust), msg.body_roll_rate, msg.body_pitch_rate]

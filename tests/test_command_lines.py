@@ -74,7 +74,7 @@ def test_a_flight_stopped_by_sigterm_writes_its_result_marked_incomplete(tmp_pat
             assert line and time.monotonic() < deadline, "the autopilot did not start"
         time.sleep(0.5)
         autopilot.send_signal(signal.SIGTERM)  # our own child, by its pid
-        assert autopilot.wait(timeout=30) == 0
+        assert autopilot.wait(timeout=30) == 128 + signal.SIGTERM, "stopped early: not success"
     finally:
         if autopilot.poll() is None:
             autopilot.kill()
@@ -114,6 +114,9 @@ def test_a_bad_url_in_the_mission_file_is_a_configuration_error(tmp_path, caplog
     caplog.clear()
     assert rta_main(["daemon", "--config", str(config), "--log-dir", str(tmp_path)]) == 2
     assert f"{config}: mavlink.rta_url: invalid MAVLink URL 'udp::x'" in caplog.text
+    caplog.clear()  # rta sim opens no link, but a file it flies must fly over one too
+    assert rta_main(["sim", "--config", str(config)]) == 2
+    assert f"{config}: mavlink.autopilot_url: invalid MAVLink URL 'bogus:1'" in caplog.text
 
 
 @pytest.mark.parametrize("option", ["--autopilot", "--upstream"])
@@ -206,6 +209,27 @@ def test_a_bad_signing_key_is_reported_with_the_mission_key_that_names_it(tmp_pa
 def short_seed(tmp_path: Path, seconds: float = 0.2) -> Path:
     """The seed's oncoming encounter cut to ``seconds``, written in ``tmp_path``."""
     return write_mission(with_sim(load_mission(SEED), duration_s=seconds), tmp_path / "m.yaml")
+
+
+def test_verbose_logs_every_answer_and_every_new_track(tmp_path):
+    config = short_seed(tmp_path)
+    quiet, verbose = (
+        subprocess.run(
+            [sys.executable, "-m", "rta", *flag, "sim", "--config", str(config)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        for flag in ([], ["-v"])
+    )
+    assert quiet.returncode == verbose.returncode == 0, verbose.stderr
+    assert "DEBUG" not in quiet.stderr
+    answers = [
+        line for line in verbose.stderr.splitlines() if "DEBUG" in line and "setpoint at" in line
+    ]
+    assert len(answers) == json.loads(verbose.stdout)["setpoints"]  # 0.2 s at 50 Hz
+    assert "binding c3bf:icao-A10001" in verbose.stderr, "the intruder binds in this encounter"
+    assert "DEBUG   rta.daemon: new ADS-B track icao-A10001 (1 tracks)" in verbose.stderr
 
 
 def test_a_result_path_that_is_not_a_regular_file_is_refused_and_left_alone(tmp_path, caplog):
@@ -324,11 +348,15 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-def test_sigterm_to_loopback_stops_both_of_its_processes(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_to_loopback_stops_both_of_its_processes_and_keeps_the_flight(tmp_path, signum):
+    """DESIGN.md section 8: every loopback run writes its result, one stopped early too."""
     config = short_seed(tmp_path, seconds=60.0)
+    result_path = tmp_path / "result.json"
     loopback = subprocess.Popen(
-        [sys.executable, "-m", "rta", "loopback", "--config", str(config), "--realtime"],
-        stdout=subprocess.DEVNULL,
+        [sys.executable, "-m", "rta", "loopback", "--config", str(config), "--realtime"]
+        + ["--result", str(result_path)],
+        stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
@@ -340,18 +368,49 @@ def test_sigterm_to_loopback_stops_both_of_its_processes(tmp_path):
             children = _children(loopback.pid)
         assert len(children) == 2, "the daemon and the autopilot did not start"
         time.sleep(1.0)  # both are flying
-        loopback.send_signal(signal.SIGTERM)  # our own child, by its pid
-        assert loopback.wait(timeout=30) == 143
-        assert "stopped by SIGTERM" in loopback.stderr.read()
+        loopback.send_signal(signum)  # our own child, by its pid
+        out, err = loopback.communicate(timeout=30)
+        assert loopback.returncode == 128 + signum, err
+        name = signal.Signals(signum).name
+        assert f"stopped by {name} after" in err and "completed: false" in err, err
         assert not [pid for pid in children if _alive(pid)], "a child outlived the loopback"
     finally:
         if loopback.poll() is None:
             loopback.kill()
             loopback.wait()
-        loopback.stderr.close()
-        for pid in children:  # only if the test failed: never leave them running
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
+    result = json.loads(result_path.read_text())
+    assert json.loads(out) == result, "the partial result is printed as well"
+    assert result["completed"] is False
+    assert 0.0 < result["duration_s"] < 60.0
+    assert result["setpoints_accepted"] > 0, "the RTA was answering when the signal came"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_to_rta_sim_ends_the_flight_and_keeps_what_was_flown(tmp_path, signum):
+    config = short_seed(tmp_path, seconds=3600.0)  # minutes of computing: the signal comes first
+    result_path = tmp_path / "result.json"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "rta", "sim", "--config", str(config)]
+        + ["--result", str(result_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(3.0)  # imports, then some of the flight
+        sim.send_signal(signum)  # our own child, by its pid
+        out, err = sim.communicate(timeout=60)
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+    assert sim.returncode == 128 + signum, err
+    assert f"stopped by {signal.Signals(signum).name} after" in err, err
+    result = json.loads(result_path.read_text())
+    assert json.loads(out) == result
+    assert result["completed"] is False
+    assert 0.0 < result["duration_s"] < 3600.0
+    assert result["setpoints"] == round(result["duration_s"] * 50.0)
 
 
 def test_a_result_that_cannot_be_written_after_the_flight_fails_the_run_cleanly(

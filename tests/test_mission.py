@@ -1213,6 +1213,12 @@ def test_a_missing_file_is_reported(tmp_path):
         load_mission(path)
 
 
+def test_an_empty_file_name_is_reported_as_such():
+    """``Path("")`` is ".": the message named the working folder, not the empty option."""
+    with pytest.raises(ConfigError, match=r"\Athe mission file name is empty$"):
+        load_mission("")
+
+
 def test_a_directory_is_reported(tmp_path):
     with pytest.raises(
         ConfigError, match=rf"\A{re.escape(str(tmp_path))}: cannot read the mission file: "

@@ -14,6 +14,7 @@ aircraft collided with nothing.
 """
 
 import os
+import signal
 import time
 
 import pytest
@@ -103,8 +104,8 @@ def test_fuzz_both_ports_during_a_lockstep_flight(tmp_path):
                 assert p.alive, f"the {name} died under fuzz:\n{p.log_text()[-3000:]}"
             rss_after = {name: rss_kb(p.pid) for name, p in procs.items()}
             kernel_drops = {name: udp_drops(p.pid) for name, p in procs.items()}
-        code = pair.autopilot.stop()
-        assert code == 0, pair.autopilot.log_text()[-3000:]
+        code = pair.autopilot.stop()  # mid-flight: it writes what it flew, and says it stopped
+        assert code == 128 + signal.SIGTERM, pair.autopilot.log_text()[-3000:]
         result = read_json(pair.result_path)
         stats = pair.stop_daemon()
         setpoints = read_tlog(pair.tlog(), {"SET_ATTITUDE_TARGET"})

@@ -542,8 +542,11 @@ class RTACore:
         snapshot = self.traffic.snapshot(t_s)
         started = time.perf_counter()
         result = self.filter.step(t_s, sample.x, setpoint.u_des, setpoint.yaw_rate_radps, snapshot)
-        self.filter_times.add(time.perf_counter() - started)
+        filter_s = time.perf_counter() - started
+        self.filter_times.add(filter_s)
         self.counters["setpoints_answered"] += 1
+        if log.isEnabledFor(logging.DEBUG):  # -v: every answer (off, this test costs 0.1 us)
+            _log_answer(t_s, result, len(snapshot), filter_s)
         self.last_answer = Answer(setpoint, result)
         self._echo.commanded(setpoint.u_des, result.u)
         return [self._command(setpoint, sample.x, result), *self._reports(setpoint, result)]
@@ -766,3 +769,19 @@ class RTACore:
         out["clock_resets"] = self.own.clock_resets
         out["clock_jumps_ahead"] = self.own.clock_jumps_ahead
         return out
+
+
+def _log_answer(t_s: float, result: FilterResult, tracks: int, filter_s: float) -> None:
+    """One DEBUG line per answered setpoint: what the filter did, and why (``-v``)."""
+    binding = [name for name, b in zip(result.rows.names, result.binding, strict=True) if b]
+    log.debug(
+        "setpoint at %.3f s: %s, u [%.4g %.4g %.4g] for u_des [%.4g %.4g %.4g], binding %s, "
+        "%d tracks, filter %.0f us",
+        t_s,
+        result.status,
+        *result.u,
+        *result.u_des,
+        ", ".join(binding) or "none",
+        tracks,
+        filter_s * 1e6,
+    )

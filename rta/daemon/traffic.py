@@ -47,6 +47,7 @@ by the last one), so a snapshot and the expiry work on the tracks held, not on t
 table's capacity, and prediction is vectorised over them.
 """
 
+import logging
 import math
 from collections import Counter
 
@@ -59,9 +60,11 @@ from fixedwing.plausible import (
     ADSB_MAX_HORIZONTAL_MPS,
     ADSB_MAX_VERTICAL_MPS,
 )
-from rta.filter.nearby import SECOND_POSITION, TrafficSnapshot
+from rta.filter.nearby import SECOND_POSITION, TrafficSnapshot, track_name
 
 __all__ = ["TrafficTable", "lacking"]
+
+log = logging.getLogger("rta.daemon")
 
 #: Largest position error of one report (m): beyond it plus manoeuvres, another aircraft.
 _REPORT_ERROR_M = 1000.0
@@ -190,6 +193,7 @@ class TrafficTable:
             self.peak = max(self.peak, len(self._rows))
             if key & SECOND_POSITION:
                 self.degraded["two_positions"] += 1
+            log.debug("new ADS-B track %s (%d tracks)", track_name(key), len(self._rows))
         elif no_horizontal:
             self._horizontal_from_track(row, position, stamp, velocity)
         self._position[row] = position

@@ -13,6 +13,7 @@ the RTA does not read, is left out: its geodetic conversion would cost a fifth o
 the run.)
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +39,12 @@ class SimulationRun:
     steps: list[FilterResult]
 
 
-def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True) -> SimulationRun:
+def simulate(
+    mission: Mission,
+    keep_steps: bool = False,
+    keep_trace: bool = True,
+    stop: Callable[[], bool] | None = None,
+) -> SimulationRun:
     """Fly ``mission`` with the filter named by ``mission.rta.filter``.
 
     Parameters
@@ -47,6 +53,9 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
         Keep every :class:`FilterResult` (for plots of ``h(t)``); off by default.
     keep_trace : bool
         Record the flight for :meth:`Flight.trace` (plots, analysis).
+    stop : callable, optional
+        Asked before each control step; True ends the flight there (the result says
+        ``completed`` false, with ``duration_s`` the time flown).
     """
     flight = Flight(mission, keep_trace=keep_trace)
     core = RTACore(mission)
@@ -60,7 +69,7 @@ def simulate(mission: Mission, keep_steps: bool = False, keep_trace: bool = True
     steps: list[FilterResult] = []
     applied = np.zeros(3)
     step = 0
-    while not flight.done:
+    while not flight.done and not (stop is not None and stop()):
         nominal = flight.nominal()
         messages = telemetry.step_messages(
             mav, flight, nominal, applied, step, origin, thrust_map, global_position=False
