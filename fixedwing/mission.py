@@ -385,6 +385,17 @@ Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kin
 #: sphere this soon, and with 1 s a head-on intruder at 25 m/s entered too late to avoid
 #: (every filter collided), with 2 s the margin was lost.
 MIN_HORIZON_S = 5.0
+#: Smallest ``rta.lambda``: below it the backstepped cone ``h - (R* - R)^2 / (2 lambda)`` is
+#: the yaw-rate error alone (0.005 / lambda for 0.1 rad/s, against cone values of some
+#: 1e4 m^2/s), and with ``R*`` the nominal yaw rate (``c3bf-backstep-nominal``) the
+#: filter let an intruder hit the aircraft: at 1e-8 (1.7 m) and 1e-7 (7.1 m), an audit.
+MIN_LAMBDA = 1.0e-6
+#: Smallest ``rta.envelope_gamma`` and ``rta.attitude_gamma`` (1/s): the envelope's rows
+#: let the aircraft approach a limit at this times its margin per second, and below it the
+#: filter had no way out of a head-on (an audit): with the speed and altitude rows at 0.001
+#: it could not slow down or descend (1.8 m), with the bank and pitch rows at 0.01 or 0.001
+#: not turn or pitch (4.4-10.4 m); at 0.1 every filter kept the 30 m.
+MIN_ENVELOPE_GAMMA = 0.1
 
 #: A weight of ``W`` (no unit): within twelve orders of magnitude of each other.
 _Weight = _within(1.0e-6, 1.0e6)
@@ -399,7 +410,7 @@ class RTA(_Section):
     gamma: _within(1.0e-3, 1000.0) = Field(
         1.0, description="class-K gain, alpha(h) = gamma h (1/s)"
     )
-    lambda_: _within(1.0e-8, 1.0e6) = Field(
+    lambda_: _within(MIN_LAMBDA, 1.0e6) = Field(
         1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
     )
     margin_m: Clearance = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
@@ -428,11 +439,17 @@ class RTA(_Section):
     altitude_lookahead_s: Lookahead = Field(
         10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
     )
-    attitude_gamma: _within(1.0e-3, 1000.0) = Field(
+    attitude_gamma: _within(MIN_ENVELOPE_GAMMA, 1000.0) = Field(
         5.0,
         description="class-K gain of the bank and pitch limit rows (1/s): the aircraft may "
         "roll or pitch towards a limit at up to this times the angle left per second (at 1, "
         "a roll-in from wings level is held to the bank limit per second)",
+    )
+    envelope_gamma: _within(MIN_ENVELOPE_GAMMA, 1000.0) = Field(
+        1.0,
+        description="class-K gain of the speed and altitude limit rows (1/s): the aircraft "
+        "may approach a speed or altitude limit at up to this times the distance left per "
+        "second (for the altitude rows, the distance plus T times the climb rate)",
     )
     max_tracks: Annotated[int, BeforeValidator(_integer), Field(ge=1, le=100_000)] = Field(
         1000, description="capacity of the traffic table"

@@ -393,6 +393,7 @@ ENVELOPE = FlightEnvelope(
     altitude_m=(100.0, 6000.0),
     altitude_lookahead_s=10.0,
     attitude_gamma=5.0,
+    limit_gamma=1.0,
 )
 
 

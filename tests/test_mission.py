@@ -620,7 +620,7 @@ IMPOSSIBLE_VALUES = [
         "vehicle.limits.speed_mps[1]",
         "expected a value <= 1000.0, found 1500$",
     ),
-    case("tiny-lambda", put("rta.lambda", 1e-200), "rta.lambda", ">= 1e-08, found 1e-200$"),
+    case("tiny-lambda", put("rta.lambda", 1e-200), "rta.lambda", ">= 1e-06, found 1e-200$"),
     case("tiny-gamma", put("rta.gamma", 1e-300), "rta.gamma", ">= 0.001, found 1e-300$"),
     case("tiny-molnar-mu", put("rta.molnar_mu", 1e-300), "rta.molnar_mu", ">= 1e-08"),
     case("tiny-dt", put("sim.dt_s", 1e-300), "sim.dt_s", ">= 0.0001, found 1e-300$"),

@@ -19,7 +19,11 @@ The bank and pitch rows have their own class-K gain, ``rta.attitude_gamma``
 limit and levels the bank off itself, and with the obstacles' ``gamma = 1`` the bank
 row held every roll-in from wings level to the bank limit per second (45 deg/s
 against 60), so every filter intervened at every waypoint turn with nothing near.
-Speed and altitude rows keep ``gamma``: there a slow approach to the limit is wanted.
+The speed and altitude rows have theirs, ``rta.envelope_gamma``: there a slow approach
+to the limit is wanted. They had the obstacles' ``gamma`` once, and an audit's
+``gamma: 0.001`` (a cautious obstacle gain, as it reads) held the aircraft to slowing
+and descending at a thousandth of its margin per second: it could not get out of an
+intruder's way and was hit (1.8 m; 29.8 m with these rows at 1).
 """
 
 import math
@@ -57,6 +61,8 @@ class FlightEnvelope:
         ``T`` of the altitude rows (s).
     attitude_gamma : float
         Class-K gain of the bank and pitch rows (1/s).
+    limit_gamma : float
+        Class-K gain of the speed and altitude rows (1/s).
     """
 
     speed_mps: tuple[float, float]
@@ -65,19 +71,20 @@ class FlightEnvelope:
     altitude_m: tuple[float, float]
     altitude_lookahead_s: float
     attitude_gamma: float
+    limit_gamma: float
 
-    def row_gammas(self, gamma: float) -> np.ndarray:
+    def row_gammas(self) -> np.ndarray:
         """Class-K gain of each row of :func:`envelope_rows` (1/s), shape (8,).
 
-        ``gamma`` for the speed and altitude rows, :attr:`attitude_gamma` for the bank
-        and pitch rows.
+        :attr:`limit_gamma` for the speed and altitude rows, :attr:`attitude_gamma` for
+        the bank and pitch rows.
         """
-        a = self.attitude_gamma
-        return np.array([gamma, gamma, a, a, a, a, gamma, gamma])
+        a, g = self.attitude_gamma, self.limit_gamma
+        return np.array([g, g, a, a, a, a, g, g])
 
-    def kinematic_row_gammas(self, gamma: float) -> np.ndarray:
+    def kinematic_row_gammas(self) -> np.ndarray:
         """Class-K gain of each row of :func:`kinematic_envelope_rows` (1/s), shape (6,)."""
-        return self.row_gammas(gamma)[_KINEMATIC_SUBSET]
+        return self.row_gammas()[_KINEMATIC_SUBSET]
 
 
 ENVELOPE_ROW_NAMES = (

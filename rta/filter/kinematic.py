@@ -55,7 +55,7 @@ class SafeYawRate:
         self.envelope = envelope
         self.weights = weights
         self.slack_weight = slack_weight
-        self._gammas = StackedGains(gamma, max_obstacle_rows, envelope.kinematic_row_gammas(gamma))
+        self._gammas = StackedGains(gamma, max_obstacle_rows, envelope.kinematic_row_gammas())
         self._solver = PiqpSolver()
 
     def solve(

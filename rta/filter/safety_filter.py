@@ -122,6 +122,7 @@ class FilterSettings:
                 altitude_m=tuple(limits.altitude_m),
                 altitude_lookahead_s=rta.altitude_lookahead_s,
                 attitude_gamma=rta.attitude_gamma,
+                limit_gamma=rta.envelope_gamma,
             ),
             traffic_radius_m=rta.traffic_radius_m + pad,
             static_objects=ObjectSet.of(static),
@@ -209,7 +210,7 @@ class SafetyFilter:
         )
         self._last_reference: tuple[float, float] | None = None
         self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
-        self._gammas = StackedGains(s.gamma, s.max_barriers, s.envelope.row_gammas(s.gamma))
+        self._gammas = StackedGains(s.gamma, s.max_barriers, s.envelope.row_gammas())
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "SafetyFilter":
