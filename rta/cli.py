@@ -85,12 +85,17 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
         plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot)
         log.info("plot written to %s", args.plot)
-    return _stopped_code(stop, _print_result(run.result))
+    return _stopped_code(stop, run.result, _print_result(run.result))
+
+
+def _stopped_early(stop: StopSignals, result: dict) -> bool:
+    """A signal came and the flight did not reach its end (one that came after does not count)."""
+    return stop.requested() and not result.get("completed", True)
 
 
 def _note_stop(stop: StopSignals, result: dict) -> None:
     """Say that a signal ended the flight early, and what the result then covers."""
-    if stop.requested():
+    if _stopped_early(stop, result):
         log.warning(
             "stopped by %s after %.1f s of flight: the result is partial (completed: false)",
             stop.name,
@@ -98,9 +103,9 @@ def _note_stop(stop: StopSignals, result: dict) -> None:
         )
 
 
-def _stopped_code(stop: StopSignals, code: int) -> int:
+def _stopped_code(stop: StopSignals, result: dict, code: int) -> int:
     """``code``, or 128 + the signal's number for a run a signal ended early that went well."""
-    return stop.exit_code if stop.requested() and code == 0 else code
+    return stop.exit_code if _stopped_early(stop, result) and code == 0 else code
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:
@@ -166,7 +171,7 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
             log.error("%s", exc)
             return stop.exit_code
     _note_stop(stop, result)
-    return _stopped_code(stop, _print_result(result))
+    return _stopped_code(stop, result, _print_result(result))
 
 
 def _log_dir(name: str) -> Path:
