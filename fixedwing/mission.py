@@ -385,16 +385,22 @@ Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kin
 #: sphere this soon, and with 1 s a head-on intruder at 25 m/s entered too late to avoid
 #: (every filter collided), with 2 s the margin was lost.
 MIN_HORIZON_S = 5.0
-#: Smallest ``rta.lambda``: below it the backstepped cone ``h - (R* - R)^2 / (2 lambda)`` is
-#: the yaw-rate error alone (0.005 / lambda for 0.1 rad/s, against cone values of some
-#: 1e4 m^2/s), and with ``R*`` the nominal yaw rate (``c3bf-backstep-nominal``) the
-#: filter let an intruder hit the aircraft: at 1e-8 (1.7 m) and 1e-7 (7.1 m), an audit.
-MIN_LAMBDA = 1.0e-6
+#: Smallest ``rta.gamma`` (1/s) and ``rta.lambda``: two audits flew head-on, crossing and
+#: overtaking encounters with the gains at their bounds. ``c3bf-backstep`` gives way as
+#: both shrink: with gamma 0.1 and lambda 1e-5 it was hit (14.7 m of a 16.5 m sphere), at
+#: gamma 0.001 with lambda 1e-6 too (1.1 m). Below lambda 1e-6 the backstepped cone
+#: ``h - (R* - R)^2 / (2 lambda)`` is the yaw-rate error alone (0.005 / lambda for 0.1
+#: rad/s against cone values of some 1e4 m^2/s), and ``c3bf-backstep-nominal`` flew into
+#: an intruder (1.7 m at 1e-8). With every gain at the bounds here, 6 encounters and 3
+#: filters kept at least 27.7 m of the 30 m radius.
+MIN_GAMMA = 0.3
+MIN_LAMBDA = 1.0e-5
 #: Smallest ``rta.envelope_gamma`` and ``rta.attitude_gamma`` (1/s): the envelope's rows
 #: let the aircraft approach a limit at this times its margin per second, and below it the
 #: filter had no way out of a head-on (an audit): with the speed and altitude rows at 0.001
-#: it could not slow down or descend (1.8 m), with the bank and pitch rows at 0.01 or 0.001
-#: not turn or pitch (4.4-10.4 m); at 0.1 every filter kept the 30 m.
+#: (when they had ``rta.gamma``) it could not slow down or descend (1.8 m), with the bank
+#: and pitch rows at 0.01 or 0.001 not turn or pitch (4.4-10.4 m); at 0.1, the other gains
+#: at their defaults, every filter kept the 30 m.
 MIN_ENVELOPE_GAMMA = 0.1
 
 #: A weight of ``W`` (no unit): within twelve orders of magnitude of each other.
@@ -407,7 +413,7 @@ class RTA(_Section):
     filter: Literal[FILTER_NAMES] = Field(
         "c3bf", description="none | c3bf | c3bf-backstep | c3bf-backstep-nominal | molnar"
     )
-    gamma: _within(1.0e-3, 1000.0) = Field(
+    gamma: _within(MIN_GAMMA, 1000.0) = Field(
         1.0, description="class-K gain, alpha(h) = gamma h (1/s)"
     )
     lambda_: _within(MIN_LAMBDA, 1.0e6) = Field(

@@ -66,26 +66,37 @@ def _print_result(result: dict) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from rta.sim.closed_loop import simulate
-    from sim_autopilot.cli import check_url
     from sim_autopilot.metrics import write_result
 
     _check_outputs(args)
     mission = _mission(args)
-    for key in ("autopilot_url", "rta_url"):  # opened by nothing here, but the file is shared
-        check_url(getattr(mission.mavlink, key), f"{args.config}: mavlink.{key}")
+    _check_mission_urls(mission, args.config)
     plot = args.plot is not None
+    # a signal ends the flight; one more while its result goes out is only recorded
     with StopSignals() as stop:
         run = simulate(mission, keep_steps=plot, keep_trace=plot, stop=stop.requested)
-    _note_stop(stop, run.result)
-    if args.result is not None:
-        write_result(run.result, args.result)
-        log.info("result written to %s", args.result)
-    if plot:
-        from rta.plot import plot_flight
+        _note_stop(stop, run.result)
+        if args.result is not None:
+            write_result(run.result, args.result)
+            log.info("result written to %s", args.result)
+        if plot:
+            from rta.plot import plot_flight
 
-        plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot)
-        log.info("plot written to %s", args.plot)
-    return _stopped_code(stop, run.result, _print_result(run.result))
+            if plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot):
+                log.info("plot written to %s", args.plot)
+        return _stopped_code(stop, run.result, _print_result(run.result))
+
+
+def _check_mission_urls(mission: Mission, config: str) -> None:
+    """Both link URLs of the mission file, for commands that open neither (exit 2 if bad).
+
+    ``rta sim`` opens no link and ``rta loopback`` replaces both, but the file is shared:
+    one they fly must fly with the other commands too.
+    """
+    from sim_autopilot.cli import check_url
+
+    for key in ("autopilot_url", "rta_url"):
+        check_url(getattr(mission.mavlink, key), f"{config}: mavlink.{key}")
 
 
 def _stopped_early(stop: StopSignals, result: dict) -> bool:
@@ -153,6 +164,7 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     if args.log_dir is not None:
         _check_log_dir(args.log_dir)
     mission = _mission(args)
+    _check_mission_urls(mission, args.config)
     signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
     with StopSignals() as stop:  # from here on a signal ends the flight, keeping its result
         try:
@@ -164,6 +176,7 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
                 speed=args.speed,
                 log_dir=Path(args.log_dir) if args.log_dir is not None else None,
                 stop=stop,
+                verbose=args.verbose,
             )
         except LoopbackError as exc:
             if not stop.requested():

@@ -83,21 +83,15 @@ def write_mission(mission: Mission, path: Path) -> Path:
     return path
 
 
-def daemon_command(config: Path, log_dir: Path, busy_poll_s: float = 0.0) -> list[str]:
+def daemon_command(
+    config: Path, log_dir: Path, busy_poll_s: float = 0.0, verbose: bool = False
+) -> list[str]:
     """The command line of ``rta daemon`` on mission file ``config``, logging into ``log_dir``.
 
-    ``busy_poll_s`` > 0 adds ``--busy-poll`` (:mod:`mavio.busypoll`).
+    ``busy_poll_s`` > 0 adds ``--busy-poll`` (:mod:`mavio.busypoll`); ``verbose``, ``-v``.
     """
-    argv = [
-        sys.executable,
-        "-m",
-        "rta",
-        "daemon",
-        "--config",
-        str(config),
-        "--log-dir",
-        str(log_dir),
-    ]
+    argv = [sys.executable, "-m", "rta", *(["-v"] if verbose else []), "daemon"]
+    argv += ["--config", str(config), "--log-dir", str(log_dir)]
     if busy_poll_s > 0.0:
         argv += ["--busy-poll", f"{busy_poll_s:g}"]
     return argv
@@ -109,6 +103,7 @@ def autopilot_command(
     lockstep: bool,
     speed: float | None = None,
     trace: Path | None = None,
+    verbose: bool = False,
 ) -> list[str]:
     """The command line of the mock autopilot on ``config``, writing its result to ``result``."""
     argv = [sys.executable, "-m", "sim_autopilot", "--config", str(config), "--result", str(result)]
@@ -119,6 +114,8 @@ def autopilot_command(
         argv += ["--speed", str(speed)]
     if trace is not None:
         argv += ["--trace", str(trace)]
+    if verbose:
+        argv.append("-v")
     return argv
 
 
@@ -131,11 +128,13 @@ def run_loopback(
     trace: bool = False,
     timeout_s: float | None = None,
     stop: StopSignals | None = None,
+    verbose: bool = False,
 ) -> LoopbackRun:
     """Fly ``mission`` with both processes on loopback UDP; see the module docstring.
 
     With ``stop``, a SIGINT or SIGTERM ends the flight early: the autopilot is stopped by
     its process id and its result, ``completed`` false, is returned as any other.
+    ``verbose`` starts both with ``-v`` (DEBUG lines in their logs in ``log_dir``).
     """
     port = free_udp_port()
     link = mission.mavlink.model_copy(
@@ -145,10 +144,12 @@ def run_loopback(
     result_path = work_dir / "result.json"
     trace_path = work_dir / "trace.npz" if trace else None
     log_dir = log_dir or work_dir / "logs"
-    autopilot_cmd = autopilot_command(config, result_path, lockstep, speed, trace_path)
+    autopilot_cmd = autopilot_command(config, result_path, lockstep, speed, trace_path, verbose)
     # in lockstep both processes poll without blocking while the other works on the step
     # (the autopilot by its own default): each would otherwise wake on a cold CPU
-    daemon_cmd = daemon_command(config, log_dir, lockstep_window_s() if lockstep else 0.0)
+    daemon_cmd = daemon_command(
+        config, log_dir, lockstep_window_s() if lockstep else 0.0, verbose=verbose
+    )
     if timeout_s is None:
         pace = 1.0 if lockstep else 1.0 / (speed or 1.0)
         timeout_s = 60.0 + 2.0 * mission.sim.duration_s * pace

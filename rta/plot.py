@@ -14,6 +14,7 @@ alone, so they can be tested without drawing. matplotlib is imported inside
 :func:`plot_flight` only: the module imports without it.
 """
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -30,6 +31,8 @@ from sim_autopilot.metrics import check_output_path
 from sim_autopilot.world import World
 
 __all__ = ["ObjectTrace", "barrier_traces", "plot_flight"]
+
+log = logging.getLogger("rta.plot")
 
 _INTERVENTION_TOL = 1e-6
 _MATPLOTLIB_MISSING = "plotting needs matplotlib: pip install 'c3bf-rta[plot]'"
@@ -205,7 +208,7 @@ def plot_flight(
     result: dict,
     path: str | Path,
     steps: Sequence | None = None,
-) -> None:
+) -> bool:
     """Draw one flight and save the figure to ``path``.
 
     Parameters
@@ -226,6 +229,12 @@ def plot_flight(
         The filter's outcome at every setpoint (``simulate(..., keep_steps=True)``),
         aligned with ``trace``; infeasible steps are then marked on the inputs.
 
+    Returns
+    -------
+    bool
+        Whether the figure was written: not for a flight stopped before its first
+        setpoint (an empty trace), which is logged instead.
+
     Raises
     ------
     RuntimeError
@@ -233,6 +242,9 @@ def plot_flight(
     ValueError
         ``steps`` is not aligned with the trace.
     """
+    if not len(trace["t_s"]):
+        log.warning("no plot written to %s: the flight was stopped before its first setpoint", path)
+        return False
     try:
         import matplotlib
 
@@ -268,6 +280,7 @@ def plot_flight(
         fig.savefig(path, dpi=110)
     finally:
         plt.close(fig)
+    return True
 
 
 def _title(result: dict) -> str:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from fixedwing import dubins
+from fixedwing.mission import load_mission
 from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow
 from rta.barriers.c3bf import EXIT_GAIN_PER_S, SPEED_EPS_MPS, CollisionCone
@@ -26,6 +27,7 @@ from rta.barriers.envelope import (
 from rta.barriers.molnar import MolnarBarrier
 from rta.barriers.obstacles import ObstacleFamily
 from rta.barriers.relative import ObjectSet, ObjectState
+from rta.filter.safety_filter import SafetyFilter
 
 SEED = 7
 N_RANDOM = 150
@@ -445,3 +447,26 @@ def test_envelope_rows_are_zero_on_their_limits():
     assert rows["pitch-min"].h == pytest.approx(0.0)
     floor = rows["altitude-floor"].h
     assert floor == pytest.approx(10.0 * 90.0 * math.sin(math.radians(-30)))
+
+
+def test_each_row_of_a_step_has_its_own_class_k_gain():
+    """Obstacle rows ``rta.gamma``, bank and pitch ``rta.attitude_gamma``, speed and altitude
+    ``rta.envelope_gamma``: the last two once shared the first, and a small obstacle gain
+    froze the aircraft's speed and altitude (an audit)."""
+    mission = load_mission("configs/uav-oncoming-25.yaml")
+    gains = {"gamma": 0.5, "attitude_gamma": 4.0, "envelope_gamma": 2.0}
+    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update=gains)})
+    gammas = SafetyFilter.from_mission(mission).row_gammas(obstacle_rows=2)
+    by_row = dict(zip(("obstacle-1", "obstacle-2", *ENVELOPE_ROW_NAMES), gammas, strict=True))
+    assert by_row == {
+        "obstacle-1": 0.5,
+        "obstacle-2": 0.5,
+        "speed-min": 2.0,
+        "speed-max": 2.0,
+        "bank-max": 4.0,
+        "bank-min": 4.0,
+        "pitch-max": 4.0,
+        "pitch-min": 4.0,
+        "altitude-floor": 2.0,
+        "altitude-ceiling": 2.0,
+    }

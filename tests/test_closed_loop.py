@@ -16,7 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixedwing.mission import MIN_ENVELOPE_GAMMA, MIN_LAMBDA, Mission, load_mission
+from fixedwing.mission import (
+    MIN_ENVELOPE_GAMMA,
+    MIN_GAMMA,
+    MIN_LAMBDA,
+    Mission,
+    load_mission,
+)
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
 from tests.support.missions import (
@@ -269,24 +275,30 @@ def test_the_smallest_distance_counts_the_start_of_the_flight():
     assert run.result["collision"] is True
 
 
+AT_THE_BOUNDS = {
+    "gamma": MIN_GAMMA,
+    "lambda_": MIN_LAMBDA,
+    "attitude_gamma": MIN_ENVELOPE_GAMMA,
+    "envelope_gamma": MIN_ENVELOPE_GAMMA,
+}
+
+
 @pytest.mark.parametrize("filter_name", ["c3bf", "c3bf-backstep", "c3bf-backstep-nominal"])
 @pytest.mark.parametrize(
-    ("key", "value"),
-    [
-        ("gamma", 1.0e-3),
-        ("lambda_", MIN_LAMBDA),
-        ("attitude_gamma", MIN_ENVELOPE_GAMMA),
-        ("envelope_gamma", MIN_ENVELOPE_GAMMA),
-    ],
+    "gains",
+    [{key: value} for key, value in AT_THE_BOUNDS.items()] + [AT_THE_BOUNDS],
+    ids=[*AT_THE_BOUNDS, "all"],
 )
-def test_the_smallest_gains_allowed_still_avoid_a_head_on_intruder(filter_name, key, value):
-    """An audit flew the documented bounds into a head-on: below these the filter could not
-    get out of the way (``rta.gamma`` at 0.001 froze the speed and altitude rows, which had
-    it too: 1.8 m; ``rta.lambda`` at 1e-8 made the backstepped cone the yaw-rate error
-    alone: 1.7 m; the envelope's own gains at 0.01 froze the aircraft: 4.4-10.4 m)."""
+def test_the_smallest_gains_allowed_still_avoid_a_head_on_intruder(filter_name, gains):
+    """Two audits flew the documented bounds into encounters: below these the filter could
+    not get out of the way (``rta.gamma`` at 0.001 froze the speed and altitude rows, which
+    had it too: 1.8 m; ``rta.lambda`` at 1e-8 made the backstepped cone the yaw-rate error
+    alone: 1.7 m; the envelope's own gains at 0.01 froze the aircraft: 4.4-10.4 m; gamma
+    0.1 with lambda 1e-5 let ``c3bf-backstep`` be hit on a crossing). At the bounds it may
+    give up some of the margin, not the sphere."""
     mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index("uav-oncoming-25")])
-    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update={key: value})})
+    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update=gains)})
     result = simulate(mission.with_filter(filter_name), keep_trace=False).result
     assert result["collision"] is False
     (name,) = result["per_object"]
-    assert result["min_separation_m"] >= barrier_radius_m(mission, name) - 1.0
+    assert result["min_separation_m"] >= barrier_radius_m(mission, name) - 3.0

@@ -14,7 +14,7 @@ import pytest
 
 from fixedwing.mission import load_mission
 from rta.cli import main as rta_main
-from rta.loopback import write_mission
+from rta.loopback import autopilot_command, daemon_command, write_mission
 from sim_autopilot.cli import main as autopilot_main
 from tests.support.procs import with_sim
 
@@ -114,9 +114,10 @@ def test_a_bad_url_in_the_mission_file_is_a_configuration_error(tmp_path, caplog
     caplog.clear()
     assert rta_main(["daemon", "--config", str(config), "--log-dir", str(tmp_path)]) == 2
     assert f"{config}: mavlink.rta_url: invalid MAVLink URL 'udp::x'" in caplog.text
-    caplog.clear()  # rta sim opens no link, but a file it flies must fly over one too
-    assert rta_main(["sim", "--config", str(config)]) == 2
-    assert f"{config}: mavlink.autopilot_url: invalid MAVLink URL 'bogus:1'" in caplog.text
+    for command in ("sim", "loopback"):  # one opens no link, one replaces both, but the
+        caplog.clear()  # file is shared: one they fly must fly over a link too
+        assert rta_main([command, "--config", str(config)]) == 2
+        assert f"{config}: mavlink.autopilot_url: invalid MAVLink URL 'bogus:1'" in caplog.text
 
 
 @pytest.mark.parametrize("option", ["--autopilot", "--upstream"])
@@ -230,6 +231,32 @@ def test_verbose_logs_every_answer_and_every_new_track(tmp_path):
     assert len(answers) == json.loads(verbose.stdout)["setpoints"]  # 0.2 s at 50 Hz
     assert "binding c3bf:icao-A10001" in verbose.stderr, "the intruder binds in this encounter"
     assert "DEBUG   rta.daemon: new ADS-B track icao-A10001 (1 tracks)" in verbose.stderr
+
+
+def test_verbose_loopback_starts_both_processes_verbose(tmp_path):
+    config = short_seed(tmp_path)
+    run = subprocess.run(
+        [sys.executable, "-m", "rta", "-v", "loopback", "--config", str(config)]
+        + ["--log-dir", str(tmp_path / "logs")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    daemon_log = (tmp_path / "logs" / "daemon.log").read_text()
+    answers = [
+        line for line in daemon_log.splitlines() if "DEBUG" in line and "setpoint at" in line
+    ]
+    # every step's answer, and the pre-flight step's (the autopilot counts it accepted)
+    assert len(answers) == json.loads(run.stdout)["setpoints_accepted"]
+
+
+def test_verbose_children_get_the_option_where_their_parsers_take_it(tmp_path):
+    config, log_dir, result = tmp_path / "m.yaml", tmp_path / "logs", tmp_path / "r.json"
+    daemon = daemon_command(config, log_dir, verbose=True)
+    assert daemon[daemon.index("rta") + 1 :][:2] == ["-v", "daemon"], "before the command"
+    assert "-v" in autopilot_command(config, result, lockstep=True, verbose=True)
+    assert "-v" not in daemon_command(config, log_dir) + autopilot_command(config, result, True)
 
 
 def test_a_result_path_that_is_not_a_regular_file_is_refused_and_left_alone(tmp_path, caplog):

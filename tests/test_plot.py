@@ -99,3 +99,12 @@ def test_plot_flight_without_matplotlib_says_how_to_install_it(tmp_path, monkeyp
     monkeypatch.setattr(builtins, "__import__", no_matplotlib)
     with pytest.raises(RuntimeError, match=r"pip install 'c3bf-rta\[plot\]'"):
         plot_flight(mission, run.flight.trace(), run.result, tmp_path / "x.png")
+
+
+def test_a_flight_stopped_before_its_first_setpoint_is_not_plotted(tmp_path, caplog):
+    """A signal before the first step leaves an empty trace: nothing to draw, and no crash."""
+    path = tmp_path / "empty.png"
+    trace = {"t_s": np.zeros(0), "x": np.zeros((0, 7))}
+    assert plot_flight(load_mission(CONFIGS / "uav-static-25.yaml"), trace, {}, path) is False
+    assert not path.exists()
+    assert "stopped before its first setpoint" in caplog.text

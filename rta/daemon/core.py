@@ -778,7 +778,7 @@ def _log_answer(t_s: float, result: FilterResult, tracks: int, filter_s: float) 
         "setpoint at %.3f s: %s, u [%.4g %.4g %.4g] for u_des [%.4g %.4g %.4g], binding %s, "
         "%d tracks, filter %.0f us",
         t_s,
-        result.status,
+        f"{result.status} (infeasible)" if result.infeasible else result.status,
         *result.u,
         *result.u_des,
         ", ".join(binding) or "none",
