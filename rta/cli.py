@@ -66,11 +66,12 @@ def _print_result(result: dict) -> int:
 
 def _cmd_sim(args: argparse.Namespace) -> int:
     from rta.sim.closed_loop import simulate
+    from sim_autopilot.cli import check_mission_urls
     from sim_autopilot.metrics import write_result
 
     _check_outputs(args)
     mission = _mission(args)
-    _check_mission_urls(mission, args.config)
+    check_mission_urls(mission, args.config)
     plot = args.plot is not None
     # a signal ends the flight; one more while its result goes out is only recorded
     with StopSignals() as stop:
@@ -85,18 +86,6 @@ def _cmd_sim(args: argparse.Namespace) -> int:
             if plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot):
                 log.info("plot written to %s", args.plot)
         return _stopped_code(stop, run.result, _print_result(run.result))
-
-
-def _check_mission_urls(mission: Mission, config: str) -> None:
-    """Both link URLs of the mission file, for commands that open neither (exit 2 if bad).
-
-    ``rta sim`` opens no link and ``rta loopback`` replaces both, but the file is shared:
-    one they fly must fly with the other commands too.
-    """
-    from sim_autopilot.cli import check_url
-
-    for key in ("autopilot_url", "rta_url"):
-        check_url(getattr(mission.mavlink, key), f"{config}: mavlink.{key}")
 
 
 def _stopped_early(stop: StopSignals, result: dict) -> bool:
@@ -124,16 +113,18 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
 
     from mavio.busypoll import check_busy_poll
     from rta.daemon import DaemonOptions, RTADaemon
-    from sim_autopilot.cli import check_url, signing_key_for
+    from sim_autopilot.cli import check_mission_urls, check_url, signing_key_for
 
     try:
         busy_poll_s = check_busy_poll(args.busy_poll, "--busy-poll")
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
     mission = _mission(args)
-    given = args.autopilot is not None  # an empty --autopilot is a bad URL, not the default
-    autopilot_url = args.autopilot if given else mission.mavlink.rta_url
-    check_url(autopilot_url, "--autopilot" if given else f"{args.config}: mavlink.rta_url")
+    check_mission_urls(mission, args.config)
+    autopilot_url = mission.mavlink.rta_url
+    if args.autopilot is not None:  # an empty --autopilot is a bad URL, not the default
+        check_url(args.autopilot, "--autopilot")
+        autopilot_url = args.autopilot
     if args.upstream is not None:
         check_url(args.upstream, "--upstream")
     daemon = RTADaemon(
@@ -158,13 +149,13 @@ def _cmd_daemon(args: argparse.Namespace) -> int:
 
 def _cmd_loopback(args: argparse.Namespace) -> int:
     from rta.loopback import LoopbackError, loopback_command
-    from sim_autopilot.cli import signing_key_for
+    from sim_autopilot.cli import check_mission_urls, signing_key_for
 
     _check_outputs(args)
     if args.log_dir is not None:
         _check_log_dir(args.log_dir)
     mission = _mission(args)
-    _check_mission_urls(mission, args.config)
+    check_mission_urls(mission, args.config)
     signing_key_for(mission)  # a bad key file is a usage error here, not a dead child
     with StopSignals() as stop:  # from here on a signal ends the flight, keeping its result
         try:

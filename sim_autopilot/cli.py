@@ -24,7 +24,7 @@ from mavio.url import parse_url
 from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
 from sim_autopilot.metrics import check_distinct_paths, check_output_path
 
-__all__ = ["check_url", "main", "signing_key_for"]
+__all__ = ["check_mission_urls", "check_url", "main", "signing_key_for"]
 
 log = logging.getLogger("sim_autopilot")
 
@@ -59,6 +59,16 @@ def check_url(url: str, source: str) -> None:
         parse_url(url)
     except UrlError as exc:
         raise ConfigError(f"{source}: {exc}") from exc
+
+
+def check_mission_urls(mission: Mission, config: str) -> None:
+    """Both link URLs of a mission file (exit 2 if either is bad), whichever one a command uses.
+
+    The file is shared by the autopilot and the RTA, and by ``rta sim`` and ``rta loopback``,
+    which open neither link: one that a command takes must work with the others too.
+    """
+    for key in ("autopilot_url", "rta_url"):
+        check_url(getattr(mission.mavlink, key), f"{config}: mavlink.{key}")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -130,9 +140,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_distinct_paths(
             {"--config": args.config, "--result": args.result, "--trace": args.trace}
         )
-        given = args.listen is not None  # an empty --listen is a bad URL, not the default
-        listen_url = args.listen if given else mission.mavlink.autopilot_url
-        check_url(listen_url, "--listen" if given else f"{args.config}: mavlink.autopilot_url")
+        check_mission_urls(mission, args.config)
+        listen_url = mission.mavlink.autopilot_url
+        if args.listen is not None:  # an empty --listen is a bad URL, not the default
+            check_url(args.listen, "--listen")
+            listen_url = args.listen
         options = AutopilotOptions(
             listen_url=listen_url,
             lockstep=lockstep,

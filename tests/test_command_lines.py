@@ -105,19 +105,24 @@ def test_sim_autopilot_usage_errors_exit_with_2(options, message, capsys, caplog
     assert message in capsys.readouterr().err + caplog.text
 
 
-def test_a_bad_url_in_the_mission_file_is_a_configuration_error(tmp_path, caplog):
+@pytest.mark.parametrize(("key", "url"), [("autopilot_url", "bogus:1"), ("rta_url", "udp::x")])
+def test_a_bad_url_in_the_mission_file_is_a_configuration_error_for_every_command(
+    tmp_path, caplog, key, url
+):
+    """The file is shared: each command refuses it whichever link it opens, if any (rta sim
+    none, rta loopback replaces both)."""
     mission = load_mission(SEED)
-    link = mission.mavlink.model_copy(update={"autopilot_url": "bogus:1", "rta_url": "udp::x"})
+    link = mission.mavlink.model_copy(update={key: url})
     config = write_mission(mission.model_copy(update={"mavlink": link}), tmp_path / "m.yaml")
-    assert autopilot_main(["--config", str(config)]) == 2
-    assert f"{config}: mavlink.autopilot_url: invalid MAVLink URL 'bogus:1'" in caplog.text
-    caplog.clear()
-    assert rta_main(["daemon", "--config", str(config), "--log-dir", str(tmp_path)]) == 2
-    assert f"{config}: mavlink.rta_url: invalid MAVLink URL 'udp::x'" in caplog.text
-    for command in ("sim", "loopback"):  # one opens no link, one replaces both, but the
-        caplog.clear()  # file is shared: one they fly must fly over a link too
-        assert rta_main([command, "--config", str(config)]) == 2
-        assert f"{config}: mavlink.autopilot_url: invalid MAVLink URL 'bogus:1'" in caplog.text
+    for run in (
+        lambda: autopilot_main(["--config", str(config)]),
+        lambda: rta_main(["daemon", "--config", str(config), "--log-dir", str(tmp_path)]),
+        lambda: rta_main(["sim", "--config", str(config)]),
+        lambda: rta_main(["loopback", "--config", str(config)]),
+    ):
+        caplog.clear()
+        assert run() == 2
+        assert f"{config}: mavlink.{key}: invalid MAVLink URL {url!r}" in caplog.text
 
 
 @pytest.mark.parametrize("option", ["--autopilot", "--upstream"])
