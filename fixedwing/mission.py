@@ -391,7 +391,7 @@ MIN_HORIZON_S = 5.0
 #: gamma 0.001 with lambda 1e-6 too (1.1 m). Below lambda 1e-6 the backstepped cone
 #: ``h - (R* - R)^2 / (2 lambda)`` is the yaw-rate error alone (0.005 / lambda for 0.1
 #: rad/s against cone values of some 1e4 m^2/s), and ``c3bf-backstep-nominal`` flew into
-#: an intruder (1.7 m at 1e-8). With every gain at the bounds here, 6 encounters and 3
+#: an intruder (1.7 m at 1e-8). With every gain at the bounds here, 7 encounters and 3
 #: filters kept at least 27.7 m of the 30 m radius.
 MIN_GAMMA = 0.3
 MIN_LAMBDA = 1.0e-5
