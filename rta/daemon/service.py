@@ -208,6 +208,10 @@ class RTADaemon:
                 ) from exc
         self._stop = False
         self._wakeup = Wakeup()
+        # an endpoint's descriptor is fixed for its life (MavEndpoint.fileno): one list
+        self._waits = [self.link.fileno(), self._wakeup.fileno()]
+        if self.upstream is not None:
+            self._waits.append(self.upstream.fileno())
         self._last_heartbeat = -math.inf
         self._last_check = -math.inf
         self._last_origin_request = -math.inf
@@ -251,11 +255,8 @@ class RTADaemon:
 
         True if any message came. A stop request ends the wait at once (:mod:`mavio.wakeup`).
         """
-        waits = [self.link.fileno(), self._wakeup.fileno()]
-        if self.upstream is not None:
-            waits.append(self.upstream.fileno())
         try:
-            select.select(waits, [], [], timeout_s)
+            select.select(self._waits, [], [], timeout_s)
         except (OSError, ValueError):
             time.sleep(timeout_s)  # each endpoint's own poll counts the failure
         messages = self.link.poll(0.0)
