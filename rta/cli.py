@@ -76,7 +76,6 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     # a signal ends the flight; one more while its result goes out is only recorded
     with StopSignals() as stop:
         run = simulate(mission, keep_steps=plot, keep_trace=plot, stop=stop.requested)
-        _note_stop(stop, run.result)
         if args.result is not None:
             write_result(run.result, args.result)
             log.info("result written to %s", args.result)
@@ -85,27 +84,16 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
             if plot_flight(run.flight.mission, run.flight.trace(), run.result, args.plot):
                 log.info("plot written to %s", args.plot)
-        return _stopped_code(stop, run.result, _print_result(run.result))
+        return _finish(stop, run.result)
 
 
-def _stopped_early(stop: StopSignals, result: dict) -> bool:
-    """A signal came and the flight did not reach its end (one that came after does not count)."""
-    return stop.requested() and not result.get("completed", True)
+def _finish(stop: StopSignals, result: dict) -> int:
+    """Print ``result``; the exit code, 128 + the signal's number for a flight it cut short."""
+    from sim_autopilot.cli import stopped_early_code
 
-
-def _note_stop(stop: StopSignals, result: dict) -> None:
-    """Say that a signal ended the flight early, and what the result then covers."""
-    if _stopped_early(stop, result):
-        log.warning(
-            "stopped by %s after %.1f s of flight: the result is partial (completed: false)",
-            stop.name,
-            result["duration_s"],
-        )
-
-
-def _stopped_code(stop: StopSignals, result: dict, code: int) -> int:
-    """``code``, or 128 + the signal's number for a run a signal ended early that went well."""
-    return stop.exit_code if _stopped_early(stop, result) and code == 0 else code
+    early = stopped_early_code(stop.signum, result, log)
+    code = _print_result(result)
+    return early if early is not None and code == 0 else code
 
 
 def _cmd_daemon(args: argparse.Namespace) -> int:
@@ -174,8 +162,7 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
                 raise
             log.error("%s", exc)
             return stop.exit_code
-    _note_stop(stop, result)
-    return _stopped_code(stop, result, _print_result(result))
+    return _finish(stop, result)
 
 
 def _log_dir(name: str) -> Path:

@@ -24,7 +24,7 @@ from mavio.url import parse_url
 from sim_autopilot.autopilot import AutopilotOptions, MockAutopilot
 from sim_autopilot.metrics import check_distinct_paths, check_output_path
 
-__all__ = ["check_mission_urls", "check_url", "main", "signing_key_for"]
+__all__ = ["check_mission_urls", "check_url", "main", "signing_key_for", "stopped_early_code"]
 
 log = logging.getLogger("sim_autopilot")
 
@@ -69,6 +69,22 @@ def check_mission_urls(mission: Mission, config: str) -> None:
     """
     for key in ("autopilot_url", "rta_url"):
         check_url(getattr(mission.mavlink, key), f"{config}: mavlink.{key}")
+
+
+def stopped_early_code(signum: int | None, result: dict, logger: logging.Logger) -> int | None:
+    """128 + ``signum`` if that signal ended the flight before its end, said on ``logger``.
+
+    None when no signal came, or one came after the flight had ended (``completed``): the
+    run then exits as it would have. Shared with ``rta sim`` and ``rta loopback``.
+    """
+    if signum is None or result.get("completed", True):
+        return None
+    logger.warning(
+        "stopped by %s after %.1f s of flight: the result is partial (completed: false)",
+        signal.Signals(signum).name,
+        result["duration_s"],
+    )
+    return 128 + signum
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -191,12 +207,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         k: result[k] for k in ("scenario", "collision", "min_separation_m", "failsafe_events")
     }
     log.info("flight ended: %s", json.dumps(summary))
-    if stopped_by and not result["completed"]:
-        name = signal.Signals(stopped_by[0]).name
-        log.warning(
-            "stopped by %s after %.1f s of flight: the result is partial (completed: false)",
-            name,
-            result["duration_s"],
-        )
-        return 128 + stopped_by[0]
-    return 0
+    code = stopped_early_code(stopped_by[0] if stopped_by else None, result, log)
+    return 0 if code is None else code
