@@ -2,6 +2,6 @@
 
 import sys
 
-from rta.cli import main
+from rta.launch import main
 
 sys.exit(main())

@@ -2,6 +2,6 @@
 
 import sys
 
-from sim_autopilot.cli import main
+from sim_autopilot.launch import main
 
 sys.exit(main())

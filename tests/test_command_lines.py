@@ -363,6 +363,14 @@ def test_a_result_that_cannot_be_printed_fails_the_run_without_a_traceback(
     assert json.loads(result.read_text())["scenario"], "the result file was written first"
 
 
+def _text(path: Path) -> str:
+    """The file's text, empty while it does not exist."""
+    try:
+        return path.read_text()
+    except OSError:
+        return ""
+
+
 def _children(pid: int) -> list[int]:
     """Process ids of the children of ``pid`` (Linux /proc)."""
     try:
@@ -385,9 +393,10 @@ def test_a_signal_to_loopback_stops_both_of_its_processes_and_keeps_the_flight(t
     """DESIGN.md section 8: every loopback run writes its result, one stopped early too."""
     config = short_seed(tmp_path, seconds=60.0)
     result_path = tmp_path / "result.json"
+    autopilot_log = tmp_path / "logs" / "autopilot.log"
     loopback = subprocess.Popen(
         [sys.executable, "-m", "rta", "loopback", "--config", str(config), "--realtime"]
-        + ["--result", str(result_path)],
+        + ["--result", str(result_path), "--log-dir", str(autopilot_log.parent)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -399,7 +408,10 @@ def test_a_signal_to_loopback_stops_both_of_its_processes_and_keeps_the_flight(t
             time.sleep(0.1)
             children = _children(loopback.pid)
         assert len(children) == 2, "the daemon and the autopilot did not start"
-        time.sleep(1.0)  # both are flying
+        # both are flying once the RTA has answered (a loaded machine imports slowly)
+        while "taking off" not in _text(autopilot_log) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
         loopback.send_signal(signum)  # our own child, by its pid
         out, err = loopback.communicate(timeout=30)
         assert loopback.returncode == 128 + signum, err
@@ -443,6 +455,44 @@ def test_a_signal_to_rta_sim_ends_the_flight_and_keeps_what_was_flown(tmp_path, 
     assert result["completed"] is False
     assert 0.0 < result["duration_s"] < 3600.0
     assert result["setpoints"] == round(result["duration_s"] * 50.0)
+
+
+def _has_mapped(pid: int, library: str) -> bool:
+    """Whether process ``pid`` has loaded a shared object whose path contains ``library``."""
+    try:
+        return library in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("package", ["rta", "sim_autopilot"])
+def test_a_ctrl_c_while_the_command_is_still_importing_exits_130_without_a_traceback(
+    tmp_path, package
+):
+    """Before, Python's default handler printed a KeyboardInterrupt traceback for it."""
+    config = short_seed(tmp_path, seconds=3600.0)
+    command = ["sim", "--config", str(config)] if package == "rta" else ["--config", str(config)]
+    process = subprocess.Popen(
+        [sys.executable, "-m", package, *command],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        # numpy's core is loaded early in the command line's imports, which then go on for
+        # a few hundred milliseconds (pydantic, pymavlink, PIQP)
+        while not _has_mapped(process.pid, "_multiarray_umath") and time.monotonic() < deadline:
+            assert process.poll() is None, process.communicate()
+            time.sleep(0.001)
+        process.send_signal(signal.SIGINT)  # our own child, by its pid
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
 
 
 def test_a_result_that_cannot_be_written_after_the_flight_fails_the_run_cleanly(
