@@ -117,8 +117,6 @@ Position2 = tuple[Coordinate, Coordinate]
 Length = Annotated[float, BeforeValidator(_number), Field(gt=0, le=MAX_LENGTH_M)]
 #: A size that may be 0 (an own radius, a margin; m), at most 100 km.
 Clearance = Annotated[NonNegative, Field(le=MAX_LENGTH_M)]
-#: A look-ahead time of a barrier (s): positive, at most an hour.
-Lookahead = Annotated[float, BeforeValidator(_number), Field(gt=0, le=3600.0)]
 
 
 def _within(low: float, high: float) -> Any:
@@ -395,6 +393,25 @@ MIN_HORIZON_S = 5.0
 #: filters kept at least 27.7 m of the 30 m radius.
 MIN_GAMMA = 0.3
 MIN_LAMBDA = 1.0e-5
+#: Largest ``rta.lambda`` and ``rta.molnar_mu``: the backstepping term
+#: ``(R* - R)^2 / (2 lambda)`` is what lets the roll rate steer the yaw rate towards the
+#: safe one, and a large scale switches it off, leaving the naive barrier, which cannot
+#: turn. An audit of 2026-12-25 flew ``c3bf-backstep`` into a tower at lambda 1e6 (11.2 m
+#: of a 25 m sphere) and lost margin from 1e4; ``molnar`` hit it at mu 1e6 and kept 1.05
+#: times its margin at 1e4. Up to these, 8 encounters (the ``configs/`` flights) kept the
+#: whole margin with both backstepped cones and at least 3.9 times it with ``molnar``.
+MAX_LAMBDA = 1.0
+MAX_MOLNAR_MU = 100.0
+#: Largest ``rta.altitude_lookahead_s`` (s): the altitude rows keep the climb or descent
+#: rate below the distance to the limit over this time, and the naive cone's only way out
+#: of a head-on at its own altitude may be down or up: at 60 s the same audit's head-on
+#: 120 m above the floor lost half the margin with ``c3bf``, at 120 s it collided (12.9 m
+#: of 30). Up to 30 s the 8 encounters kept the margin.
+MAX_ALTITUDE_LOOKAHEAD_S = 30.0
+#: Shortest ``rta.molnar_lookahead_s`` (s): Molnar's barrier keeps the range rate above
+#: the range left over this time, and at 1 s ``molnar`` flew into one of four intruders;
+#: from 2 s on the 8 encounters kept more than the margin.
+MIN_MOLNAR_LOOKAHEAD_S = 3.0
 #: Smallest ``rta.envelope_gamma`` and ``rta.attitude_gamma`` (1/s): the envelope's rows
 #: let the aircraft approach a limit at this times its margin per second, and below it the
 #: filter had no way out of a head-on (an audit): with the speed and altitude rows at 0.001
@@ -416,7 +433,7 @@ class RTA(_Section):
     gamma: _within(MIN_GAMMA, 1000.0) = Field(
         1.0, description="class-K gain, alpha(h) = gamma h (1/s)"
     )
-    lambda_: _within(MIN_LAMBDA, 1.0e6) = Field(
+    lambda_: _within(MIN_LAMBDA, MAX_LAMBDA) = Field(
         1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
     )
     margin_m: Clearance = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
@@ -438,13 +455,15 @@ class RTA(_Section):
     track_timeout_s: Annotated[Positive, Field(le=600.0)] = Field(
         5.0, description="drop an ADS-B track not heard for this long"
     )
-    molnar_lookahead_s: Lookahead = Field(10.0, description="T of the Molnar et al. barrier")
-    molnar_mu: _within(1.0e-8, 1.0e6) = Field(
+    molnar_lookahead_s: _within(MIN_MOLNAR_LOOKAHEAD_S, 3600.0) = Field(
+        10.0, description="T of the Molnar et al. barrier"
+    )
+    molnar_mu: _within(1.0e-8, MAX_MOLNAR_MU) = Field(
         1.0e-3, description="backstepping scale mu_e of Molnar"
     )
-    altitude_lookahead_s: Lookahead = Field(
-        10.0, description="T of the altitude rows h = distance to limit + T * climb rate"
-    )
+    altitude_lookahead_s: Annotated[
+        float, BeforeValidator(_number), Field(gt=0, le=MAX_ALTITUDE_LOOKAHEAD_S)
+    ] = Field(10.0, description="T of the altitude rows h = distance to limit + T * climb rate")
     attitude_gamma: _within(MIN_ENVELOPE_GAMMA, 1000.0) = Field(
         5.0,
         description="class-K gain of the bank and pitch limit rows (1/s): the aircraft may "

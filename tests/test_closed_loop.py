@@ -17,9 +17,13 @@ import numpy as np
 import pytest
 
 from fixedwing.mission import (
+    MAX_ALTITUDE_LOOKAHEAD_S,
+    MAX_LAMBDA,
+    MAX_MOLNAR_MU,
     MIN_ENVELOPE_GAMMA,
     MIN_GAMMA,
     MIN_LAMBDA,
+    MIN_MOLNAR_LOOKAHEAD_S,
     Mission,
     load_mission,
 )
@@ -302,3 +306,50 @@ def test_the_smallest_gains_allowed_still_avoid_a_head_on_intruder(filter_name, 
     assert result["collision"] is False
     (name,) = result["per_object"]
     assert result["min_separation_m"] >= barrier_radius_m(mission, name) - 3.0
+
+
+@pytest.mark.parametrize(
+    ("config", "filter_name", "key", "value"),
+    [
+        ("uav-tower-25", "c3bf-backstep", "lambda_", MAX_LAMBDA),
+        ("uav-tower-25", "molnar", "molnar_mu", MAX_MOLNAR_MU),
+        ("uav-multi-25", "molnar", "molnar_lookahead_s", MIN_MOLNAR_LOOKAHEAD_S),
+        ("uav-oncoming-25", "c3bf", "altitude_lookahead_s", MAX_ALTITUDE_LOOKAHEAD_S),
+    ],
+)
+def test_the_backstepping_scales_and_look_aheads_at_their_bounds_still_keep_the_margin(
+    config, filter_name, key, value
+):
+    """An audit of 2026-12-25 found values inside the old bounds that switched protection
+    off: ``rta.lambda`` 1e6 left ``c3bf-backstep`` unable to turn (a tower at 11.2 m of
+    25), ``rta.molnar_mu`` 1e6 the same for ``molnar``, ``rta.molnar_lookahead_s`` 1 s let
+    ``molnar`` meet one of four intruders, and ``rta.altitude_lookahead_s`` 120 s kept
+    ``c3bf`` from descending out of a head-on (12.9 m of 30). At the new bounds every
+    object keeps its whole barrier radius, less a millimetre of sampling."""
+    mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index(config)])
+    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update={key: value})})
+    result = simulate(mission.with_filter(filter_name), keep_trace=False).result
+    assert result["collision"] is False
+    for name, figures in result["per_object"].items():
+        assert figures["min_separation_m"] >= barrier_radius_m(mission, name) - 1e-3, name
+
+
+def test_objects_left_out_of_the_qp_by_max_barriers_are_counted_and_logged(caplog):
+    """``rta.max_barriers`` caps the obstacle rows; the objects it leaves out were silent."""
+    mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index("uav-multi-25")])
+    mission = mission.model_copy(
+        update={
+            "rta": mission.rta.model_copy(update={"max_barriers": 1}),
+            "sim": mission.sim.model_copy(update={"duration_s": 30.0}),
+        }
+    )
+    with caplog.at_level("WARNING", logger="rta"):
+        run = simulate(mission, keep_steps=True, keep_trace=False)
+    left_out = [step.dropped for step in run.steps if step.dropped]
+    assert left_out, "several intruders were within the horizon at once"
+    lines = [r.getMessage() for r in caplog.records if "left out of the QP" in r.getMessage()]
+    assert lines, caplog.text
+    assert "it holds the 1 soonest in reach (rta.max_barriers)" in lines[0]
+    # rate-limited lines, each with the count of such setpoints so far
+    counts = [int(line.rsplit("(", 1)[1].split()[0]) for line in lines]
+    assert counts[0] == 1 and counts == sorted(counts) and counts[-1] <= len(left_out)

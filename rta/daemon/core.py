@@ -545,6 +545,13 @@ class RTACore:
         filter_s = time.perf_counter() - started
         self.filter_times.add(filter_s)
         self.counters["setpoints_answered"] += 1
+        if result.dropped:
+            self.count(
+                "setpoints_objects_left_out",
+                f"{result.dropped} object(s) within rta.horizon_s left out of the QP at "
+                f"{t_s:.2f} s: it holds the {self.mission.rta.max_barriers} soonest in reach "
+                "(rta.max_barriers)",
+            )
         if log.isEnabledFor(logging.DEBUG):  # -v: every answer (off, this test costs 0.1 us)
             _log_answer(t_s, result, len(snapshot), filter_s)
         self.last_answer = Answer(setpoint, result)
