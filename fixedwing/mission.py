@@ -15,6 +15,7 @@ import re
 import reprlib
 import types
 import typing
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -45,6 +46,7 @@ from fixedwing.thrust import ThrustMap
 
 __all__ = [
     "FILTER_NAMES",
+    "advisories",
     "Mission",
     "Origin",
     "Sim",
@@ -95,7 +97,8 @@ def _integer(value: Any) -> Any:
     return value
 
 
-def _increasing(pair: tuple[float, float]) -> tuple[float, float]:
+def increasing(pair: tuple[float, float]) -> tuple[float, float]:
+    """``pair`` if it is ``[min, max]`` with ``min < max`` (the rule of every interval key)."""
     if not pair[0] < pair[1]:
         raise ValueError(f"expected [min, max] with min < max, found [{pair[0]}, {pair[1]}]")
     return pair
@@ -127,7 +130,7 @@ def _within(low: float, high: float) -> Any:
 def _interval_within(low: float, high: float) -> Any:
     """``[min, max]`` with ``min < max``, both in ``[low, high]``."""
     bounded = _within(low, high)
-    return Annotated[tuple[bounded, bounded], AfterValidator(_increasing)]
+    return Annotated[tuple[bounded, bounded], AfterValidator(increasing)]
 
 
 #: Largest magnitude of an acceleration limit or of the thrust map's (m/s^2): 100 g.
@@ -366,6 +369,10 @@ class SphereObstacle(_Section):
     center_ned_m: Position3 = Field(description="centre in the NED frame")
     radius_m: Length = Field(description="radius")
 
+    def surface_distance_m(self, position_ned_m: Sequence[float]) -> float:
+        """Distance from ``position_ned_m`` to the surface (m); negative inside."""
+        return math.dist(position_ned_m, self.center_ned_m) - self.radius_m
+
 
 class CylinderObstacle(_Section):
     """A static vertical cylinder (tower, pillar) from the ground up to ``top_m``."""
@@ -374,6 +381,20 @@ class CylinderObstacle(_Section):
     center_ne_m: Position2 = Field(description="axis position, north and east")
     radius_m: Length = Field(description="radius")
     top_m: Coordinate = Field(description="height of the top, metres above the origin")
+
+    def surface_distance_m(self, position_ned_m: Sequence[float]) -> float:
+        """Distance from ``position_ned_m`` to the surface (m); negative inside.
+
+        Inside, the depth below the nearer of the side and the top; outside, the distance
+        to the side, the top's disc or its rim.
+        """
+        north, east, down = position_ned_m
+        outside = math.hypot(north - self.center_ne_m[0], east - self.center_ne_m[1])
+        outside -= self.radius_m
+        above = -down - self.top_m
+        if outside <= 0.0 and above <= 0.0:
+            return max(outside, above)
+        return math.hypot(max(outside, 0.0), max(above, 0.0))
 
 
 Obstacle = Annotated[SphereObstacle | CylinderObstacle, Field(discriminator="kind")]
@@ -436,7 +457,12 @@ class RTA(_Section):
     lambda_: _within(MIN_LAMBDA, MAX_LAMBDA) = Field(
         1.0e-4, alias="lambda", description="backstepping scale of the collision cone"
     )
-    margin_m: Clearance = Field(30.0, description="d_s: r = r_obs + r_uav + d_s")
+    margin_m: Clearance = Field(
+        30.0,
+        description="d_s: r = r_obs + r_uav + d_s (at 0 the filter holds the aircraft on the "
+        "collision sphere itself, and a sampling overshoot of a fraction of a millimetre "
+        "counts as a collision)",
+    )
     traffic_radius_m: Clearance = Field(60.0, description="radius assumed for ADS-B traffic")
     weights: tuple[_Weight, _Weight, _Weight] = Field(
         (1.0, 1.0, 1.0), description="diagonal of W, on (A_T, P, Q)"
@@ -841,6 +867,42 @@ def _cross_check(m: Mission) -> list[tuple[str, str]]:
             )
         )
     return problems
+
+
+def advisories(m: Mission) -> list[str]:
+    """What a valid mission may not mean: it is flown as written, with a warning at start.
+
+    - a traffic aircraft larger than ``rta.traffic_radius_m``: the RTA assumes that size
+      for every ADS-B report, so it keeps less than ``rta.margin_m`` from this one (an
+      audit set the assumed radius to 0: the filter kept exactly the 15 m of its own
+      radius and margin from a 15 m intruder, a collision by the autopilot's truth);
+    - the aircraft starting inside an obstacle or a traffic aircraft (centre distance
+      below the two radii): the flight begins in a collision.
+    """
+    notes = []
+    assumed = m.rta.traffic_radius_m
+    for i, aircraft in enumerate(m.traffic):
+        if aircraft.radius_m > assumed:
+            notes.append(
+                f"traffic[{i}] (ICAO {aircraft.icao:06X}) has radius_m {aircraft.radius_m:g}, "
+                f"more than rta.traffic_radius_m {assumed:g} that the RTA assumes for every "
+                f"ADS-B aircraft: it keeps {aircraft.radius_m - assumed:g} m less than "
+                "rta.margin_m from this one"
+            )
+    start = m.vehicle.initial.position_ned_m
+    own = m.vehicle.radius_m
+    for i, ob in enumerate(m.obstacles):
+        if ob.surface_distance_m(start) < own:
+            notes.append(
+                f"the aircraft starts inside obstacles[{i}]: the flight begins in a collision"
+            )
+    for i, aircraft in enumerate(m.traffic):
+        if math.dist(start, aircraft.position_ned_m) < aircraft.radius_m + own:
+            notes.append(
+                f"the aircraft starts inside traffic[{i}] (ICAO {aircraft.icao:06X}): the "
+                "flight begins in a collision"
+            )
+    return notes
 
 
 #: Only to find when a straight track is lowest; the altitudes themselves are exact.

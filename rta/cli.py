@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from fixedwing.errors import ConfigError, FixedWingError
-from fixedwing.mission import FILTER_NAMES, Mission, load_mission
+from fixedwing.mission import FILTER_NAMES, Mission, advisories, load_mission
 from mavio import SigningError
 from rta.stop_signals import StopSignals
 
@@ -27,9 +27,12 @@ log = logging.getLogger("rta")
 
 
 def _mission(args: argparse.Namespace) -> Mission:
+    """The mission file, with ``--filter`` applied; what it may not mean is logged."""
     mission = load_mission(args.config)
     if getattr(args, "filter", None):
         mission = mission.with_filter(args.filter)
+    for note in advisories(mission):
+        log.warning("%s: %s", args.config, note)
     return mission
 
 

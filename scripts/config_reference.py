@@ -14,11 +14,11 @@ import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel
+from pydantic import AfterValidator, BaseModel
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
-from fixedwing.mission import CROSS_CHECKS, CylinderObstacle, Mission, SphereObstacle
+from fixedwing.mission import CROSS_CHECKS, CylinderObstacle, Mission, SphereObstacle, increasing
 
 ROOT = Path(__file__).resolve().parent.parent
 OUTPUT = ROOT / "docs" / "configuration.md"
@@ -80,6 +80,9 @@ def _words(items: Any) -> list[str]:
     for item in items:
         if isinstance(item, FieldInfo):
             parts += _words(item.metadata)
+            continue
+        if isinstance(item, AfterValidator) and item.func is increasing:
+            parts.append("min < max")
             continue
         for attr, word in _BOUND_WORDS.items():
             value = getattr(item, attr, None)

@@ -5,7 +5,6 @@ objects' true radii (``traffic[].radius_m``, ``obstacles[].radius_m``), not the
 radius the RTA assumes for ADS-B traffic.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,18 +72,6 @@ class World:
         """
         offsets = self._position0 + t_s * self._velocity - position_ned_m
         values = list(np.sqrt((offsets * offsets).sum(axis=1)) - self._traffic_radii)
-        for o in self.obstacles:
-            if o.kind == "sphere":
-                distance = np.linalg.norm(np.asarray(o.center_ned_m) - position_ned_m)
-                values.append(distance - o.radius_m)
-            else:
-                horizontal = math.hypot(
-                    position_ned_m[0] - o.center_ne_m[0], position_ned_m[1] - o.center_ne_m[1]
-                )
-                above = -position_ned_m[2] - o.top_m
-                outside = horizontal - o.radius_m
-                if outside <= 0.0 and above <= 0.0:
-                    values.append(max(outside, above))
-                else:
-                    values.append(math.hypot(max(outside, 0.0), max(above, 0.0)))
+        position = position_ned_m.tolist()
+        values += [o.surface_distance_m(position) for o in self.obstacles]
         return np.array(values, dtype=float) - self.own_radius_m

@@ -507,3 +507,15 @@ def test_a_result_that_cannot_be_written_after_the_flight_fails_the_run_cleanly(
     result = tmp_path / "result.json"
     assert rta_main(["sim", "--config", str(short_seed(tmp_path)), "--result", str(result)]) == 1
     assert "No space left on device" in caplog.text
+
+
+def test_the_commands_warn_of_what_a_valid_mission_may_not_mean(tmp_path, caplog):
+    """An audit set ``rta.traffic_radius_m`` below the intruder's size: flown, collided, silent."""
+    mission = with_sim(load_mission(SEED), duration_s=0.2)
+    mission = mission.model_copy(
+        update={"rta": mission.rta.model_copy(update={"traffic_radius_m": 1.0})}
+    )
+    config = write_mission(mission, tmp_path / "m.yaml")
+    with caplog.at_level("WARNING", logger="rta"):
+        assert rta_main(["sim", "--config", str(config)]) == 0
+    assert f"{config}: traffic[0] (ICAO {mission.traffic[0].icao:06X}) has radius_m" in caplog.text

@@ -15,7 +15,16 @@ import yaml
 from pydantic import BaseModel
 
 from fixedwing.errors import ConfigError
-from fixedwing.mission import FILTER_NAMES, RTA, Mission, load_mission, parse_mission
+from fixedwing.mission import (
+    FILTER_NAMES,
+    RTA,
+    CylinderObstacle,
+    Mission,
+    SphereObstacle,
+    advisories,
+    load_mission,
+    parse_mission,
+)
 
 TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent
@@ -1653,3 +1662,55 @@ def test_a_path_that_leaves_the_envelope_is_a_mission_for_the_filter(tmp_path):
     path = tmp_path / "through-the-floor.yaml"
     path.write_text(yaml.safe_dump(document), encoding="utf-8")
     assert load_mission(path).mission.waypoints_ned_m[1] == (0.0, 6000.0, -20.0)
+
+
+# --------------------------------------------------------------------------------------
+# Advisories: valid files that may not mean what they say
+
+
+def _with(mission: Mission, **sections) -> Mission:
+    return mission.model_copy(update=sections)
+
+
+def test_the_shipped_configs_and_the_reference_have_no_advisories():
+    for path in [REFERENCE, *CONFIGS]:
+        assert advisories(load_mission(path)) == [], path.name
+
+
+def test_traffic_larger_than_the_rta_assumes_is_named():
+    mission = load_mission(REPO / "configs" / "uav-oncoming-25.yaml")
+    small = _with(mission, rta=mission.rta.model_copy(update={"traffic_radius_m": 0.0}))
+    (note,) = advisories(small)
+    radius = mission.traffic[0].radius_m
+    assert note.startswith(f"traffic[0] (ICAO {mission.traffic[0].icao:06X}) has radius_m")
+    assert f"keeps {radius:g} m less than rta.margin_m from this one" in note
+
+
+@pytest.mark.parametrize(
+    ("offset_ned_m", "inside"),
+    [([0.0, 0.0, 0.0], True), ([0.0, 0.0, -1.0], True), ([0.0, 0.0, -60.0], False)],
+    ids=["at-the-top", "over-the-top-by-less-than-its-own-radius", "well-above-it"],
+)
+def test_a_start_inside_a_tower_is_named(offset_ned_m, inside):
+    mission = load_mission(REPO / "configs" / "uav-tower-25.yaml")
+    (tower,) = [o for o in mission.obstacles if o.kind == "cylinder"][:1]
+    index = mission.obstacles.index(tower)
+    start = [tower.center_ne_m[0], tower.center_ne_m[1], -tower.top_m]
+    start = [a + b for a, b in zip(start, offset_ned_m, strict=True)]
+    initial = mission.vehicle.initial.model_copy(update={"position_ned_m": tuple(start)})
+    vehicle = mission.vehicle.model_copy(update={"initial": initial})
+    notes = advisories(_with(mission, vehicle=vehicle))
+    expected = f"the aircraft starts inside obstacles[{index}]: the flight begins in a collision"
+    assert (expected in notes) is inside, notes
+
+
+def test_a_cylinders_surface_distance_inside_above_and_beside_it():
+    tower = CylinderObstacle(kind="cylinder", center_ne_m=(0.0, 0.0), radius_m=10.0, top_m=100.0)
+    assert tower.surface_distance_m([0.0, 0.0, -50.0]) == -10.0  # nearer the side
+    assert tower.surface_distance_m([0.0, 5.0, -98.0]) == -2.0  # nearer the top
+    assert tower.surface_distance_m([0.0, 20.0, -50.0]) == 10.0  # beside it
+    assert tower.surface_distance_m([0.0, 0.0, -130.0]) == 30.0  # over the top's disc
+    assert tower.surface_distance_m([0.0, 13.0, -104.0]) == 5.0  # over the rim: 3-4-5
+    sphere = SphereObstacle(kind="sphere", center_ned_m=(0.0, 0.0, -100.0), radius_m=10.0)
+    assert sphere.surface_distance_m([0.0, 0.0, -100.0]) == -10.0
+    assert sphere.surface_distance_m([3.0, 4.0, -100.0]) == -5.0

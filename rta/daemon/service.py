@@ -385,7 +385,9 @@ class RTADaemon:
             silent = now - self._last_autopilot_wall
             if heard and silent > self.core.stale_after_s:
                 for reply in self.core.hold(
-                    "autopilot_silent", f"no autopilot telemetry for {silent:.1f} s"
+                    "autopilot_silent",
+                    f"no autopilot telemetry for {silent:.1f} s",
+                    f" (rta.stale_after_s = {self.core.stale_after_s:g} s)",
                 ):
                     self._send(reply)
         vehicle_s = self.core.own.latest_vehicle_time_s
@@ -399,7 +401,8 @@ class RTADaemon:
                 timeout_s = self.core.traffic.timeout_s
                 self.core.count(
                     "tracks_expired",
-                    f"{expired} ADS-B track(s) not heard for {timeout_s:g} s dropped",
+                    f"{expired} ADS-B track(s) not heard for {timeout_s:g} s "
+                    "(rta.track_timeout_s) dropped",
                     n=expired,
                 )
 
