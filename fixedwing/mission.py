@@ -414,32 +414,38 @@ MIN_HORIZON_S = 5.0
 #: filters kept at least 27.7 m of the 30 m radius.
 MIN_GAMMA = 0.3
 MIN_LAMBDA = 1.0e-5
-#: Largest ``rta.lambda`` and ``rta.molnar_mu``: the backstepping term
-#: ``(R* - R)^2 / (2 lambda)`` is what lets the roll rate steer the yaw rate towards the
-#: safe one, and a large scale switches it off, leaving the naive barrier, which cannot
-#: turn. An audit of 2026-12-25 flew ``c3bf-backstep`` into a tower at lambda 1e6 (11.2 m
-#: of a 25 m sphere) and lost margin from 1e4; ``molnar`` hit it at mu 1e6 and kept 1.05
-#: times its margin at 1e4. Up to these, 8 encounters (the ``configs/`` flights) kept the
-#: whole margin with both backstepped cones and at least 3.9 times it with ``molnar``.
-MAX_LAMBDA = 1.0
-MAX_MOLNAR_MU = 100.0
-#: Largest ``rta.altitude_lookahead_s`` (s): the altitude rows keep the climb or descent
-#: rate below the distance to the limit over this time, and the naive cone's only way out
-#: of a head-on at its own altitude may be down or up: at 60 s the same audit's head-on
-#: 120 m above the floor lost half the margin with ``c3bf``, at 120 s it collided (12.9 m
-#: of 30). Up to 30 s the 8 encounters kept the margin.
-MAX_ALTITUDE_LOOKAHEAD_S = 30.0
-#: Shortest ``rta.molnar_lookahead_s`` (s): Molnar's barrier keeps the range rate above
-#: the range left over this time, and at 1 s ``molnar`` flew into one of four intruders;
-#: from 2 s on the 8 encounters kept more than the margin.
-MIN_MOLNAR_LOOKAHEAD_S = 3.0
+#: Largest ``rta.lambda`` and ``rta.molnar_mu``, largest ``rta.altitude_lookahead_s``
+#: (s) and shortest ``rta.molnar_lookahead_s`` (s). Inside the older bounds each could
+#: switch protection off (a configuration audit of 2026-12-25):
+#:
+#: - a large backstepping scale makes ``(R* - R)^2 / (2 lambda)`` vanish, which leaves
+#:   the naive barrier, and that cannot turn: ``c3bf-backstep`` hit ``uav-tower-25``'s
+#:   tower at lambda 1e6 (11.2 m of 25), ``molnar`` at mu 1e6;
+#: - the altitude rows cap the climb or descent rate at the distance to the limit over
+#:   ``T``, and the naive cone's way out of a head-on may be down: at 120 s ``c3bf`` hit
+#:   ``uav-oncoming-25``'s intruder 120 m above the floor (12.9 m of 30);
+#: - at a 1 s look-ahead ``molnar`` met one of ``uav-multi-25``'s intruders.
+#:
+#: A first set of bounds (lambda 1, mu 100, 30 s, 3 s), found one key at a time on the 8
+#: shipped encounters, failed a re-audit on 25 new ones when combined with the lower
+#: bounds of the gains: ``c3bf-backstep`` hit a tower with lambda 1 and
+#: ``rta.attitude_gamma`` 0.1, ``molnar`` jets lost 79-98 % of the margin at 3 s. These
+#: are the values at which each of the 33 encounters kept at least 90 % of its margin, or
+#: no less than at the defaults (``c3bf``'s known tower collisions aside), alone, together
+#: and with the other bounds (design-notes.md).
+MAX_LAMBDA = 0.1
+MAX_MOLNAR_MU = 1.0
+MAX_ALTITUDE_LOOKAHEAD_S = 15.0
+MIN_MOLNAR_LOOKAHEAD_S = 5.0
 #: Smallest ``rta.envelope_gamma`` and ``rta.attitude_gamma`` (1/s): the envelope's rows
 #: let the aircraft approach a limit at this times its margin per second, and below it the
 #: filter had no way out of a head-on (an audit): with the speed and altitude rows at 0.001
 #: (when they had ``rta.gamma``) it could not slow down or descend (1.8 m), with the bank
 #: and pitch rows at 0.01 or 0.001 not turn or pitch (4.4-10.4 m); at 0.1, the other gains
-#: at their defaults, every filter kept the 30 m.
-MIN_ENVELOPE_GAMMA = 0.1
+#: at their defaults, every filter kept the 30 m. The re-audit's encounters then showed
+#: ``c3bf`` losing 42-58 % of the margin with the speed and altitude rows at 0.1 (four
+#: intruders; a waypoint turn onto traffic), and none at 0.3.
+MIN_ENVELOPE_GAMMA = 0.3
 
 #: A weight of ``W`` (no unit): within twelve orders of magnitude of each other.
 _Weight = _within(1.0e-6, 1.0e6)

@@ -308,30 +308,63 @@ def test_the_smallest_gains_allowed_still_avoid_a_head_on_intruder(filter_name, 
     assert result["min_separation_m"] >= barrier_radius_m(mission, name) - 3.0
 
 
+ENCOUNTERS = Path(__file__).resolve().parent / "data" / "encounters"
+#: The lower bounds of the gains, for the corners below.
+LOWEST_GAINS = {
+    "gamma": MIN_GAMMA,
+    "attitude_gamma": MIN_ENVELOPE_GAMMA,
+    "envelope_gamma": MIN_ENVELOPE_GAMMA,
+}
+
+
 @pytest.mark.parametrize(
-    ("config", "filter_name", "key", "value"),
+    ("encounter", "filter_name", "gains"),
     [
-        ("uav-tower-25", "c3bf-backstep", "lambda_", MAX_LAMBDA),
-        ("uav-tower-25", "molnar", "molnar_mu", MAX_MOLNAR_MU),
-        ("uav-multi-25", "molnar", "molnar_lookahead_s", MIN_MOLNAR_LOOKAHEAD_S),
-        ("uav-oncoming-25", "c3bf", "altitude_lookahead_s", MAX_ALTITUDE_LOOKAHEAD_S),
+        ("uav-tower-25", "c3bf-backstep", {"lambda_": MAX_LAMBDA}),
+        ("j05-tower-150", "c3bf-backstep", {"lambda_": MAX_LAMBDA, **LOWEST_GAINS}),
+        ("uav-tower-25", "molnar", {"molnar_mu": MAX_MOLNAR_MU, **LOWEST_GAINS}),
+        ("uav-multi-25", "molnar", {"molnar_lookahead_s": MIN_MOLNAR_LOOKAHEAD_S}),
+        (
+            "j10-overtaken-250",
+            "molnar",
+            {"molnar_lookahead_s": MIN_MOLNAR_LOOKAHEAD_S, **LOWEST_GAINS},
+        ),
+        ("uav-oncoming-25", "c3bf", {"altitude_lookahead_s": MAX_ALTITUDE_LOOKAHEAD_S}),
+        (
+            "s02-above-desc-30",
+            "c3bf",
+            {"altitude_lookahead_s": MAX_ALTITUDE_LOOKAHEAD_S, **LOWEST_GAINS},
+        ),
+        (
+            "s06-multi5-35",
+            "c3bf-backstep",
+            {"altitude_lookahead_s": MAX_ALTITUDE_LOOKAHEAD_S, "lambda_": MIN_LAMBDA}
+            | LOWEST_GAINS,
+        ),
+        ("s13-turn-traffic-25", "c3bf", LOWEST_GAINS),
+        ("uav-multi-25", "c3bf", LOWEST_GAINS),
     ],
+    ids=lambda value: "-".join(value) if isinstance(value, dict) else value,
 )
-def test_the_backstepping_scales_and_look_aheads_at_their_bounds_still_keep_the_margin(
-    config, filter_name, key, value
+def test_the_bounds_of_the_gains_scales_and_look_aheads_together_keep_the_margin(
+    encounter, filter_name, gains
 ):
-    """An audit of 2026-12-25 found values inside the old bounds that switched protection
-    off: ``rta.lambda`` 1e6 left ``c3bf-backstep`` unable to turn (a tower at 11.2 m of
-    25), ``rta.molnar_mu`` 1e6 the same for ``molnar``, ``rta.molnar_lookahead_s`` 1 s let
-    ``molnar`` meet one of four intruders, and ``rta.altitude_lookahead_s`` 120 s kept
-    ``c3bf`` from descending out of a head-on (12.9 m of 30). At the new bounds every
-    object keeps its whole barrier radius, less a millimetre of sampling."""
-    mission = load_mission(CONFIGS[[p.stem for p in CONFIGS].index(config)])
-    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update={key: value})})
+    """Two audits of 2026-12-25 found settings inside the bounds that let the aircraft
+    collide: ``rta.lambda`` 1e6 (``c3bf-backstep`` stops turning: a tower at 11.2 m of 25),
+    ``rta.molnar_mu`` 1e6, a 1 s ``rta.molnar_lookahead_s``, a 120 s
+    ``rta.altitude_lookahead_s`` (``c3bf`` could not descend out of a head-on), and then,
+    on new encounters, the first tighter bounds together with the lower bounds of the
+    gains (lambda 1 with ``rta.attitude_gamma`` 0.1: a tower at 64.7 m of 140;
+    ``rta.envelope_gamma`` 0.1: ``c3bf`` kept 42 % of its margin among four intruders).
+    At today's bounds, alone and at the corners, every object keeps 90 % of its margin
+    (``tests/data/encounters`` holds five of the re-audit's 25 encounters)."""
+    path = ENCOUNTERS / f"{encounter}.yaml"
+    mission = load_mission(path if path.exists() else CONFIGS[0].parent / f"{encounter}.yaml")
+    mission = mission.model_copy(update={"rta": mission.rta.model_copy(update=gains)})
     result = simulate(mission.with_filter(filter_name), keep_trace=False).result
     assert result["collision"] is False
     for name, figures in result["per_object"].items():
-        assert figures["min_separation_m"] >= barrier_radius_m(mission, name) - 1e-3, name
+        assert figures["min_clearance_m"] >= 0.9 * mission.rta.margin_m, name
 
 
 def test_objects_left_out_of_the_qp_by_max_barriers_are_counted_and_logged(caplog):

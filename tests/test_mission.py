@@ -633,19 +633,19 @@ IMPOSSIBLE_VALUES = [
     case("tiny-gamma", put("rta.gamma", 1e-300), "rta.gamma", ">= 0.3, found 1e-300$"),
     case("tiny-molnar-mu", put("rta.molnar_mu", 1e-300), "rta.molnar_mu", ">= 1e-08"),
     # scales and look-aheads that switched protection off (an audit of 2026-12-25)
-    case("huge-lambda", put("rta.lambda", 1e6), "rta.lambda", "<= 1.0, found 1000000.0$"),
-    case("huge-molnar-mu", put("rta.molnar_mu", 1e6), "rta.molnar_mu", "<= 100.0"),
+    case("huge-lambda", put("rta.lambda", 1e6), "rta.lambda", "<= 0.1, found 1000000.0$"),
+    case("huge-molnar-mu", put("rta.molnar_mu", 1e6), "rta.molnar_mu", "<= 1.0"),
     case(
         "short-molnar-lookahead",
         put("rta.molnar_lookahead_s", 1.0),
         "rta.molnar_lookahead_s",
-        ">= 3.0, found 1.0$",
+        ">= 5.0, found 1.0$",
     ),
     case(
         "long-altitude-lookahead",
         put("rta.altitude_lookahead_s", 120.0),
         "rta.altitude_lookahead_s",
-        "<= 30.0, found 120.0$",
+        "<= 15.0, found 120.0$",
     ),
     case("tiny-dt", put("sim.dt_s", 1e-300), "sim.dt_s", ">= 0.0001, found 1e-300$"),
     case("tiny-horizon", put("rta.horizon_s", 1e-300), "rta.horizon_s", ">= 5.0"),
