@@ -324,10 +324,12 @@ LOWEST_GAINS = {
         ("j05-tower-150", "c3bf-backstep", {"lambda_": MAX_LAMBDA, **LOWEST_GAINS}),
         ("uav-tower-25", "molnar", {"molnar_mu": MAX_MOLNAR_MU, **LOWEST_GAINS}),
         ("uav-multi-25", "molnar", {"molnar_lookahead_s": MIN_MOLNAR_LOOKAHEAD_S}),
+        # one gain at its bound is the harder corner here: at 3 s with the bank and pitch
+        # rows' gain at 0.1 or 0.3 molnar collided, with all three gains there it kept 0.97
         (
             "j10-overtaken-250",
             "molnar",
-            {"molnar_lookahead_s": MIN_MOLNAR_LOOKAHEAD_S, **LOWEST_GAINS},
+            {"molnar_lookahead_s": MIN_MOLNAR_LOOKAHEAD_S, "attitude_gamma": MIN_ENVELOPE_GAMMA},
         ),
         ("uav-oncoming-25", "c3bf", {"altitude_lookahead_s": MAX_ALTITUDE_LOOKAHEAD_S}),
         (
