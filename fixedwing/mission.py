@@ -411,9 +411,13 @@ MIN_HORIZON_S = 5.0
 #: ``h - (R* - R)^2 / (2 lambda)`` is the yaw-rate error alone (0.005 / lambda for 0.1
 #: rad/s against cone values of some 1e4 m^2/s), and ``c3bf-backstep-nominal`` flew into
 #: an intruder (1.7 m at 1e-8). With every gain at the bounds here, 7 encounters and 3
-#: filters kept at least 27.7 m of the 30 m radius.
+#: filters kept at least 27.7 m of the 30 m radius. The corner grid of 2026-12-25 (33
+#: encounters) then found lambda 1e-5 and 3e-5 too small: ``c3bf-backstep-nominal`` hit a
+#: low tower and a crossing intruder near the floor that it clears at the seed's 1e-4,
+#: and ``c3bf-backstep`` kept 0.82 of its margin with lambda 1e-5 and gamma 0.3. So the
+#: seed's value is the smallest.
 MIN_GAMMA = 0.3
-MIN_LAMBDA = 1.0e-5
+MIN_LAMBDA = 1.0e-4
 #: Largest ``rta.lambda`` and ``rta.molnar_mu``, largest ``rta.altitude_lookahead_s``
 #: (s) and shortest ``rta.molnar_lookahead_s`` (s). Inside the older bounds each could
 #: switch protection off (a configuration audit of 2026-12-25):

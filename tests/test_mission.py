@@ -629,7 +629,7 @@ IMPOSSIBLE_VALUES = [
         "vehicle.limits.speed_mps[1]",
         "expected a value <= 1000.0, found 1500$",
     ),
-    case("tiny-lambda", put("rta.lambda", 1e-200), "rta.lambda", ">= 1e-05, found 1e-200$"),
+    case("tiny-lambda", put("rta.lambda", 1e-200), "rta.lambda", ">= 0.0001, found 1e-200$"),
     case("tiny-gamma", put("rta.gamma", 1e-300), "rta.gamma", ">= 0.3, found 1e-300$"),
     case("tiny-molnar-mu", put("rta.molnar_mu", 1e-300), "rta.molnar_mu", ">= 1e-08"),
     # scales and look-aheads that switched protection off (an audit of 2026-12-25)
