@@ -1,23 +1,32 @@
-"""The ``sim-autopilot`` console script and ``python -m sim_autopilot``: quiet if interrupted early.
+"""The console scripts' entry: quiet when interrupted while the command line is importing.
 
-As :mod:`rta.launch` for the ``rta`` command (the autopilot never imports ``rta``): a
-SIGINT while the command line is still importing ends the process with 130 and no
-traceback; a flight installs its own stop handlers (:func:`sim_autopilot.cli.main`).
+Importing a command line (numpy, pydantic, pymavlink, PIQP) takes about half a second,
+and with Python's default handler a Ctrl-C in that time printed a ``KeyboardInterrupt``
+traceback. :func:`launch` makes SIGINT end the process with 130 and no traceback from
+the first line on, as it does once a command runs; the commands that fly or serve
+install their own handlers. It lives in the mock autopilot's package, which imports
+nothing on load and which ``rta`` may import (the reverse is not allowed):
+``sim-autopilot`` and ``python -m sim_autopilot`` run :func:`main`, ``rta`` runs
+:func:`rta.launch.main`.
 """
 
+import importlib
 import signal
 import sys
 
-__all__ = ["main"]
+__all__ = ["launch", "main"]
 
 
 def _interrupted(signum: int, frame: object) -> None:
     sys.exit(128 + signum)
 
 
-def main() -> int:
-    """Run :func:`sim_autopilot.cli.main`, its imports included, with SIGINT exiting quietly."""
+def launch(module: str) -> int:
+    """Import ``module`` and return its ``main()``, with SIGINT exiting quietly meanwhile."""
     signal.signal(signal.SIGINT, _interrupted)
-    from sim_autopilot.cli import main as run_command_line
+    return importlib.import_module(module).main()
 
-    return run_command_line()
+
+def main() -> int:
+    """The ``sim-autopilot`` command (:func:`sim_autopilot.cli.main`)."""
+    return launch("sim_autopilot.cli")

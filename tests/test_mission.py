@@ -1693,8 +1693,7 @@ def test_traffic_larger_than_the_rta_assumes_is_named():
 )
 def test_a_start_inside_a_tower_is_named(offset_ned_m, inside):
     mission = load_mission(REPO / "configs" / "uav-tower-25.yaml")
-    (tower,) = [o for o in mission.obstacles if o.kind == "cylinder"][:1]
-    index = mission.obstacles.index(tower)
+    index, tower = next((i, o) for i, o in enumerate(mission.obstacles) if o.kind == "cylinder")
     start = [tower.center_ne_m[0], tower.center_ne_m[1], -tower.top_m]
     start = [a + b for a, b in zip(start, offset_ned_m, strict=True)]
     initial = mission.vehicle.initial.model_copy(update={"position_ned_m": tuple(start)})
