@@ -31,6 +31,7 @@ from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
 from tests.support.missions import (
     formation_inside_mission,
+    side_by_side_mission,
     tower_slalom_mission,
     wall_sphere_mission,
 )
@@ -215,6 +216,32 @@ def test_towers_that_ask_for_opposite_turns_are_passed_one_after_the_other(filte
     assert result["min_clearance_m"] > margin - 0.1
     assert result["infeasible_steps"] < 100
     assert result["control_effort"] < 30.0
+
+
+@pytest.mark.parametrize("filter_name", ["c3bf-backstep", "molnar"])
+@pytest.mark.parametrize(
+    ("count", "altitude_m", "below_m"),
+    [(2, 390.0, 1.0), (2, 390.0, 0.0), (3, 390.0, 1.0), (5, 390.0, 0.0), (2, 200.0, 1.0)],
+    ids=["pair-ceiling", "pair-ceiling-level", "three-ceiling", "five-ceiling", "pair-mid-air"],
+)
+def test_intruders_abreast_with_no_gap_between_them_are_passed_around(
+    filter_name, count, altitude_m, below_m
+):
+    """Intruders abreast, 35 m apart, head-on: no gap to fly through (the encounter audit
+    of 2026-12-25). Each one's nearest way out of its cone points at its neighbour, so the
+    safe reference found no yaw rate for both, did not turn, and, with the way up blocked
+    10 m below the ceiling, ``c3bf-backstep`` flew into one of them (clearance -4.0 m of a
+    pair, 445 infeasible steps; of five -4.0 m). The reference now sees them as one
+    sphere (``rta.filter.clusters``) and turns around all of them. ``molnar``, whose
+    reference sees each object on its own, clears them by more than 100 m."""
+    mission = side_by_side_mission(count, altitude_m=altitude_m, below_m=below_m)
+    result = simulate(mission.with_filter(filter_name), keep_trace=False).result
+    assert result["collision"] is False
+    for name, figures in result["per_object"].items():
+        assert figures["min_clearance_m"] >= 0.9 * mission.rta.margin_m, name
+    if filter_name == "c3bf-backstep":
+        assert result["infeasible_steps"] < 30
+        assert result["control_effort"] < 10.0
 
 
 def test_an_obstacle_too_tall_to_climb_over_is_turned_around():

@@ -19,6 +19,7 @@ from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
 from tests.support.missions import (
     formation_inside_mission,
+    side_by_side_mission,
     tower_slalom_mission,
     wall_sphere_mission,
 )
@@ -146,12 +147,16 @@ def test_over_udp_an_aircraft_inside_a_collision_sphere_leaves_it(tmp_path):
 
 @pytest.mark.parametrize(
     ("make_mission", "below_margin_m"),
-    [(tower_slalom_mission, 0.1), (wall_sphere_mission, 0.5)],
-    ids=["towers-asking-for-opposite-turns", "sphere-too-tall-to-climb-over"],
+    [(tower_slalom_mission, 0.1), (wall_sphere_mission, 0.5), (side_by_side_mission, 1.35)],
+    ids=[
+        "towers-asking-for-opposite-turns",
+        "sphere-too-tall-to-climb-over",
+        "intruders-abreast-below-the-ceiling",
+    ],
 )
 def test_backstepped_avoidance_over_udp_flies_as_in_process(make_mission, below_margin_m, tmp_path):
-    """The in-process slalom and wall-sphere flights (``test_closed_loop``) as two
-    processes: cleared, as ``rta sim`` flies them."""
+    """The in-process slalom, wall-sphere and abreast flights (``test_closed_loop``) as
+    two processes: cleared, as ``rta sim`` flies them."""
     mission = make_mission().with_filter("c3bf-backstep")
     result = run_loopback(mission, tmp_path).result
     expected = simulate(mission).result

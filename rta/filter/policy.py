@@ -11,7 +11,9 @@ name                       barrier per object           yaw-rate reference ``R*`
 ``molnar``                 Molnar et al., backstepped   safe kinematic-level filter
 =========================  ===========================  ===========================
 
-Every filter except ``none`` also keeps the flight-envelope rows.
+Every filter except ``none`` also keeps the flight-envelope rows. ``c3bf-backstep``'s
+safe reference sees spheres with no gap between them as one (:mod:`rta.filter.clusters`);
+``molnar``'s, the seed authors' baseline, sees every object on its own.
 """
 
 from dataclasses import dataclass
@@ -41,12 +43,15 @@ class FilterPolicy:
         Where ``R*`` of the backstepping comes from (``"none"``: not backstepped).
     backstep_scale : float
         ``lambda`` (cone) or ``mu_e`` (Molnar).
+    merges_overlapping : bool
+        The safe reference sees overlapping spheres as one (:mod:`rta.filter.clusters`).
     """
 
     name: str
     barrier: ObstacleFamily | None
     yaw_reference: YawReference
     backstep_scale: float
+    merges_overlapping: bool = False
 
 
 def policy_for(rta: RTA) -> FilterPolicy:
@@ -55,7 +60,9 @@ def policy_for(rta: RTA) -> FilterPolicy:
     table: dict[str, FilterPolicy] = {
         "none": FilterPolicy("none", None, "none", rta.lambda_),
         "c3bf": FilterPolicy("c3bf", cone, "none", rta.lambda_),
-        "c3bf-backstep": FilterPolicy("c3bf-backstep", cone, "safe", rta.lambda_),
+        "c3bf-backstep": FilterPolicy(
+            "c3bf-backstep", cone, "safe", rta.lambda_, merges_overlapping=True
+        ),
         "c3bf-backstep-nominal": FilterPolicy(
             "c3bf-backstep-nominal", cone, "nominal", rta.lambda_
         ),

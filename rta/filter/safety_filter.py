@@ -5,8 +5,9 @@ One :meth:`SafetyFilter.step` per setpoint:
 1. evaluate the Dubins model at the current state (:class:`AircraftKinematics`);
 2. select the objects within the horizon (:mod:`rta.filter.nearby`);
 3. evaluate the obstacle barrier on all of them at once; for backstepping filters,
-   find ``R*`` (the safe kinematic-level filter, or the nominal ``R_d``) and its
-   rate, and backstep the obstacle rows;
+   find ``R*`` (the safe kinematic-level filter, for ``c3bf-backstep`` with
+   overlapping spheres seen as one, :mod:`rta.filter.clusters`; or the nominal
+   ``R_d``) and its rate, and backstep the obstacle rows;
 4. add the flight-envelope rows and solve the CBF-QP (:mod:`rta.filter.solve`).
 
 The result is always finite and inside the input box. It is never the unfiltered
@@ -27,7 +28,9 @@ from fixedwing.mission import Mission
 from rta.barriers.backstep import YawRateReference, backstep
 from rta.barriers.base import AircraftKinematics, BarrierRow, RowBlock
 from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
+from rta.barriers.obstacles import ObstacleEvaluation
 from rta.barriers.relative import ObjectSet, ObjectState
+from rta.filter.clusters import merge_overlapping
 from rta.filter.kinematic import SafeYawRate
 from rta.filter.nearby import TrafficSnapshot, select_nearby
 from rta.filter.piqp_backend import PiqpSolver
@@ -274,7 +277,9 @@ class SafetyFilter:
                 yaw_rate_des_radps = aircraft.yaw_rate_radps
             if s.policy.yaw_reference == "safe" and obstacles is not None:
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
-                kinematic = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
+                kinematic = self._kinematic.solve(
+                    aircraft, self._kinematic_rows(aircraft, selection.objects, obstacles), w_des
+                )
                 value = float(kinematic.u[2])
                 solve_time += kinematic.solve_time_s
             else:
@@ -321,6 +326,18 @@ class SafetyFilter:
         view; ``obstacle_rows`` is at most ``rta.max_barriers``.
         """
         return self._gammas.of(obstacle_rows)
+
+    def _kinematic_rows(
+        self, aircraft: AircraftKinematics, objects: ObjectSet, obstacles: ObstacleEvaluation
+    ) -> RowBlock:
+        """The safe reference's obstacle rows; overlapping spheres as one if the policy says so."""
+        policy = self.settings.policy
+        merged = None
+        if policy.merges_overlapping:
+            merged = merge_overlapping(aircraft, objects, self.settings.horizon_s)
+        if merged is None:
+            return obstacles.kinematic()
+        return policy.barrier.evaluate(aircraft, merged).kinematic()
 
     def _reachable_yaw_rate(self, value: float, aircraft: AircraftKinematics) -> float:
         """``R_d`` (rad/s) within the coordinated yaw rate at the bank limit.

@@ -13,6 +13,8 @@ whole flight.
 - :func:`formation_inside_mission`: the UAV with a wingman inside its collision sphere.
 - :func:`tower_slalom_mission`: two towers 250 m apart, one just north of the path and
   the next just south, so they ask for opposite turns.
+- :func:`side_by_side_mission`: intruders abreast met head-on with no gap between them,
+  optionally just below the ceiling.
 """
 
 import random
@@ -31,6 +33,7 @@ __all__ = [
     "SEED_CROSSING",
     "formation_inside_mission",
     "fuzz_mission",
+    "side_by_side_mission",
     "soak_mission",
     "tower_slalom_mission",
     "wall_sphere_mission",
@@ -176,6 +179,40 @@ def tower_slalom_mission(offset_m: float = 5.0, duration_s: float = 45.0) -> Mis
             "name": "tower-slalom",
             "obstacles": towers,
             "sim": base.sim.model_copy(update={"duration_s": duration_s}),
+        }
+    )
+
+
+def side_by_side_mission(
+    count: int = 2, spacing_m: float = 35.0, altitude_m: float = 390.0, below_m: float = 1.0
+) -> Mission:
+    """``uav-oncoming-25`` with ``count`` intruders abreast instead of one.
+
+    The aircraft flies east at ``altitude_m`` (the ceiling is 400 m); the intruders come
+    head-on at 20 m/s from 990 m ahead, ``spacing_m`` apart and centred on the path,
+    ``below_m`` lower. At 35 m their 30 m collision spheres overlap: there is no gap to fly
+    through, and each one's nearest way out of its cone points at its neighbour.
+    """
+    base = load_mission(CONFIGS / "uav-oncoming-25.yaml")
+    down = -altitude_m
+    intruders = [
+        TrafficAircraft(
+            icao=0xC30001 + i,
+            callsign=f"ABREAST{i}",
+            position_ned_m=((i - (count - 1) / 2) * spacing_m, 990.0, down + below_m),
+            velocity_ned_mps=(0.0, -20.0, 0.0),
+            radius_m=15.0,
+        )
+        for i in range(count)
+    ]
+    initial = base.vehicle.initial.model_copy(update={"position_ned_m": (0.0, 0.0, down)})
+    plan = base.mission.model_copy(update={"waypoints_ned_m": [(0, 0, down), (0, 5000, down)]})
+    return base.model_copy(
+        update={
+            "name": f"abreast-{count}",
+            "traffic": intruders,
+            "mission": plan,
+            "vehicle": base.vehicle.model_copy(update={"initial": initial}),
         }
     )
 
