@@ -41,6 +41,7 @@ from fixedwing.plausible import (
     MAX_LENGTH_M,
     MAX_NED_COORDINATE_M,
     ORIGIN_MAX_ABS_ALTITUDE_M,
+    OWN_MAX_ABS_DOWN_M,
 )
 from fixedwing.thrust import ThrustMap
 
@@ -115,6 +116,12 @@ Coordinate = Annotated[
     float, BeforeValidator(_number), Field(ge=-MAX_NED_COORDINATE_M, le=MAX_NED_COORDINATE_M)
 ]
 Position3 = tuple[Coordinate, Coordinate, Coordinate]
+#: The down coordinate of a position the own aircraft is to fly (m): the RTA refuses a
+#: LOCAL_POSITION_NED beyond it as implausible.
+OwnDown = Annotated[
+    float, BeforeValidator(_number), Field(ge=-OWN_MAX_ABS_DOWN_M, le=OWN_MAX_ABS_DOWN_M)
+]
+OwnPosition3 = tuple[Coordinate, Coordinate, OwnDown]
 Position2 = tuple[Coordinate, Coordinate]
 #: A size (radius; m): positive, and at most 100 km.
 Length = Annotated[float, BeforeValidator(_number), Field(gt=0, le=MAX_LENGTH_M)]
@@ -222,7 +229,7 @@ class Sim(_Section):
 class InitialState(_Section):
     """Own aircraft at t = 0."""
 
-    position_ned_m: Position3 = Field(description="position in the NED frame")
+    position_ned_m: OwnPosition3 = Field(description="position in the NED frame")
     roll_deg: Annotated[float, BeforeValidator(_number), Field(gt=-90, lt=90)] = Field(
         0.0, description="roll angle"
     )
@@ -335,7 +342,7 @@ class MissionPlan(_Section):
     speed_mps: Positive = Field(
         description="speed of the reference along the path (within vehicle.limits.speed_mps)"
     )
-    waypoints_ned_m: Annotated[list[Position3], Field(min_length=2)] = Field(
+    waypoints_ned_m: Annotated[list[OwnPosition3], Field(min_length=2)] = Field(
         description="at least two NED points; past the last one the path goes straight on"
     )
 

@@ -17,6 +17,7 @@ __all__ = [
     "ADSB_ALTITUDE_RANGE_M",
     "ORIGIN_MAX_ABS_ALTITUDE_M",
     "MAX_AIRSPEED_MPS",
+    "OWN_MAX_ABS_DOWN_M",
 ]
 
 #: Largest ground speed an ADS-B report may give (m/s).
@@ -30,6 +31,11 @@ ADSB_ALTITUDE_RANGE_M = (-1000.0, 50_000.0)
 MAX_AIRSPEED_MPS = 1000.0
 #: Largest |altitude| of a NED origin (GPS_GLOBAL_ORIGIN, HOME_POSITION; m).
 ORIGIN_MAX_ABS_ALTITUDE_M = 20_000.0
+#: Largest |down| of the own aircraft's local position the daemon believes (m): an
+#: altitude within ``ADSB_ALTITUDE_RANGE_M`` above an origin within
+#: ``ORIGIN_MAX_ABS_ALTITUDE_M``. Beyond it a LOCAL_POSITION_NED is an estimator's garbage
+#: (one that put the aircraft 1,000 km below ground made the RTA command a full climb).
+OWN_MAX_ABS_DOWN_M = ADSB_ALTITUDE_RANGE_M[1] + ORIGIN_MAX_ABS_ALTITUDE_M
 #: Largest |north|, |east| or |down| of a position written in a mission file (m). The
 #: NED frame of a mission is a local tangent plane; 1,000 km out it is 78 km above the
 #: Earth, and far beyond, GLOBAL_POSITION_INT's altitude (mm, int32) cannot carry it.

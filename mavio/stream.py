@@ -7,15 +7,24 @@ not fit in the kernel buffer waits in a bounded per-connection queue
 (:data:`MAX_PENDING_BYTES`); when the queue is full the frame is dropped whole and
 counted as ``tx_error``.
 
-- ``tcp:`` connects at start-up (failure raises :class:`~mavio.errors.EndpointError`);
-  if the connection drops it reconnects at most once per ``reconnect_interval_s``.
+- ``tcp:`` and a serial device are one link each, opened at start-up and opened
+  again whenever it is missing, at most once per ``reconnect_interval_s``: an
+  autopilot whose TCP server is not up yet, a USB adapter not yet enumerated or
+  unplugged in flight and plugged back, an autopilot that reboots. Each failed
+  attempt is counted (``reconnect_failed``) and logged (rate-limited), each success
+  after the first counted (``reconnects``) and logged. Only what no retry can mend
+  raises :class:`~mavio.errors.EndpointError` at start-up: a host that does not
+  resolve, a device that is not a serial port, a baud rate termios lacks, a device
+  the process may not open. (Before, a link that was not up at start ended the
+  daemon, and a serial link that dropped stayed closed while the daemon ran on deaf.)
 - ``tcpin:`` serves up to :data:`MAX_CLIENTS` clients at once and sends every frame
   to all of them; further clients are closed at once (``tcp_rejected``).
-- A serial device is opened raw (8N1, no flow control) with termios; if it fails
-  (unplugged) it is counted (``rx_error``), logged and left closed.
+- A serial device is opened raw (8N1, no flow control) with termios.
 """
 
+import abc
 import collections
+import errno
 import itertools
 import os
 import selectors
@@ -203,17 +212,92 @@ def _prepare(sock: socket.socket) -> socket.socket:
     return sock
 
 
-class TcpClient(_StreamTransport):
-    """``tcp:HOST:PORT``: one outgoing connection, re-established if it drops.
+class _Reopening(_StreamTransport):
+    """One link, opened again whenever it is missing (the module docstring).
+
+    Parameters
+    ----------
+    reconnect_interval_s : float
+        Shortest time between two attempts to open the link (s).
+    reconnect_timeout_s : float
+        Limit of one attempt after the first (s); the attempt blocks for up to this long.
+    """
+
+    def __init__(
+        self,
+        url: EndpointUrl,
+        counters: collections.Counter,
+        log: RateLimitedLog,
+        first_timeout_s: float,
+        reconnect_interval_s: float,
+        reconnect_timeout_s: float,
+    ) -> None:
+        super().__init__(url, counters, log)
+        self.reconnect_interval_s = reconnect_interval_s
+        self.reconnect_timeout_s = reconnect_timeout_s
+        self._opened_before = False
+        self._next_attempt_s = 0.0
+        try:
+            self._attempt(first_timeout_s, starting=True)
+        except EndpointError:
+            self._selector.close()
+            raise
+
+    @abc.abstractmethod
+    def _open(self, timeout_s: float) -> tuple[Any, str]:
+        """Open the link: its socket-like object and its name; OSError if not now."""
+
+    def _attempt(self, timeout_s: float, starting: bool = False) -> None:
+        """Try to open the link once; when ``starting``, what no retry can mend raises."""
+        self._next_attempt_s = time.monotonic() + self.reconnect_interval_s
+        try:
+            io, name = self._open(timeout_s)
+        except OSError as exc:  # EndpointError included, raised at start-up only
+            if isinstance(exc, EndpointError) and starting:
+                raise
+            self.counters["reconnect_failed"] += 1
+            self.log.warning(
+                "reconnect_failed",
+                "%s: %s; trying again every %.3g s",
+                self.url.text,
+                str(exc) if isinstance(exc, EndpointError) else self._failure(exc),
+                self.reconnect_interval_s,
+            )
+            return
+        self._attach(io, name)
+        if self._opened_before:
+            self.counters["reconnects"] += 1
+            self.log.warning("reconnect", "%s: reconnected", self.url.text)
+        self._opened_before = True
+
+    @abc.abstractmethod
+    def _failure(self, exc: OSError) -> str:
+        """What a failed attempt says in the log."""
+
+    def _reconnect(self) -> None:
+        if not self._connections and time.monotonic() >= self._next_attempt_s:
+            self._attempt(self.reconnect_timeout_s)
+
+    def read(self) -> list[Chunk]:
+        """As :meth:`_StreamTransport.read`, opening the link first if it is missing."""
+        self._reconnect()
+        return super().read()
+
+    def write(self, buf: bytes) -> int:
+        """As :meth:`_StreamTransport.write`, opening the link first if it is missing."""
+        self._reconnect()
+        return super().write(buf)
+
+
+class TcpClient(_Reopening):
+    """``tcp:HOST:PORT``: one outgoing connection, (re-)established while it is missing.
 
     Parameters
     ----------
     connect_timeout_s : float
         Limit of the first connection attempt (s).
-    reconnect_interval_s : float
-        Shortest time between two reconnection attempts (s).
-    reconnect_timeout_s : float
-        Limit of one reconnection attempt (s); the attempt blocks for up to this long.
+    reconnect_interval_s, reconnect_timeout_s : float
+        As :class:`_Reopening`.
     """
 
     def __init__(
@@ -225,44 +309,17 @@ class TcpClient(_StreamTransport):
         reconnect_interval_s: float = 1.0,
         reconnect_timeout_s: float = 0.2,
     ) -> None:
-        super().__init__(url, counters, log)
-        self.reconnect_interval_s = reconnect_interval_s
-        self.reconnect_timeout_s = reconnect_timeout_s
         self._address = _tcp_address(url)
-        try:
-            sock = socket.create_connection(self._address, timeout=connect_timeout_s)
-        except OSError as exc:
-            self._selector.close()
-            raise EndpointError(
-                f"{url.text}: cannot connect to {self._address[0]}:{self._address[1]}: "
-                f"{exc.strerror or exc}"
-            ) from exc
-        self._attach(_prepare(sock), f"{self._address[0]}:{self._address[1]}")
-        self._next_attempt_s = 0.0
+        super().__init__(
+            url, counters, log, connect_timeout_s, reconnect_interval_s, reconnect_timeout_s
+        )
 
-    def _reconnect(self) -> None:
-        now = time.monotonic()
-        if self._connections or now < self._next_attempt_s:
-            return
-        self._next_attempt_s = now + self.reconnect_interval_s
-        try:
-            sock = socket.create_connection(self._address, timeout=self.reconnect_timeout_s)
-        except OSError:
-            self.counters["reconnect_failed"] += 1
-            return
-        self._attach(_prepare(sock), f"{self._address[0]}:{self._address[1]}")
-        self.counters["reconnects"] += 1
-        self.log.warning("reconnect", "%s: reconnected", self.url.text)
+    def _open(self, timeout_s: float) -> tuple[Any, str]:
+        sock = socket.create_connection(self._address, timeout=timeout_s)
+        return _prepare(sock), f"{self._address[0]}:{self._address[1]}"
 
-    def read(self) -> list[Chunk]:
-        """As :meth:`_StreamTransport.read`, reconnecting first if the connection dropped."""
-        self._reconnect()
-        return super().read()
-
-    def write(self, buf: bytes) -> int:
-        """As :meth:`_StreamTransport.write`, reconnecting first if the connection dropped."""
-        self._reconnect()
-        return super().write(buf)
+    def _failure(self, exc: OSError) -> str:
+        return f"cannot connect to {self._address[0]}:{self._address[1]}: {exc.strerror or exc}"
 
 
 class TcpServer(_StreamTransport):
@@ -346,24 +403,46 @@ def _raw_mode(fd: int, baud: int, url: EndpointUrl) -> None:
     termios.tcsetattr(fd, termios.TCSANOW, [iflag, oflag, cflag, lflag, speed, speed, cc])
 
 
-class SerialPort(_StreamTransport):
-    """A serial device (``/dev/ttyUSB0[,BAUD]``) in raw 8N1 mode, non-blocking."""
+#: Errors of ``open`` on a serial device that a later attempt may not meet: the device
+#: is not there (yet, or any more), or busy.
+_TRANSIENT_OPEN_ERRORS = frozenset(
+    {errno.ENOENT, errno.ENODEV, errno.ENXIO, errno.EIO, errno.EBUSY, errno.EAGAIN}
+)
 
-    def __init__(self, url: EndpointUrl, counters: collections.Counter, log: RateLimitedLog):
-        super().__init__(url, counters, log)
+
+class SerialPort(_Reopening):
+    """A serial device (``/dev/ttyUSB0[,BAUD]``) in raw 8N1 mode, non-blocking.
+
+    A hang-up or a read error closes it; it is reopened while it is missing.
+    """
+
+    def __init__(
+        self,
+        url: EndpointUrl,
+        counters: collections.Counter,
+        log: RateLimitedLog,
+        reconnect_interval_s: float = 1.0,
+    ) -> None:
+        super().__init__(url, counters, log, 0.0, reconnect_interval_s, 0.0)
+
+    def _open(self, timeout_s: float) -> tuple[Any, str]:
+        url = self.url
         try:
             fd = os.open(url.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
         except OSError as exc:
-            self._selector.close()
+            if exc.errno in _TRANSIENT_OPEN_ERRORS:
+                raise
             raise EndpointError(f"{url.text}: cannot open {url.device}: {exc.strerror}") from exc
         try:
             _raw_mode(fd, url.baud, url)
         except (OSError, termios.error, EndpointError) as exc:
             os.close(fd)
-            self._selector.close()
             if isinstance(exc, EndpointError):
                 raise
             raise EndpointError(
                 f"{url.text}: {url.device} is not a usable serial port: {exc}"
             ) from exc
-        self._attach(_FdIO(fd), url.device)
+        return _FdIO(fd), url.device
+
+    def _failure(self, exc: OSError) -> str:
+        return f"cannot open {self.url.device}: {exc.strerror or exc}"

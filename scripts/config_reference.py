@@ -92,21 +92,20 @@ def _words(items: Any) -> list[str]:
 
 
 def _item_words(annotation: Any) -> list[str]:
-    """The bounds on each number of a list key (the same for all of them), as words."""
+    """The bounds on each number of a list key, as words: once if all share them."""
     inner = _unwrap(annotation)
     origin = typing.get_origin(inner)
     if origin is list:
         return _item_words(typing.get_args(inner)[0])
     if origin is not tuple:
         return []
-    per_item = {
-        tuple(_words(typing.get_args(arg)[1:])) if typing.get_origin(arg) is Annotated else ()
+    per_item = [
+        ", ".join(_words(typing.get_args(arg)[1:])) if typing.get_origin(arg) is Annotated else ""
         for arg in typing.get_args(inner)
-    }
-    if len(per_item) != 1:
-        return []
-    words = list(per_item.pop())
-    return [f"each {', '.join(words)}"] if words else []
+    ]
+    if len(set(per_item)) == 1:
+        return [f"each {per_item[0]}"] if per_item[0] else []
+    return ["; ".join(f"[{i}] {words or 'any'}" for i, words in enumerate(per_item))]
 
 
 def _constraints(info: Any) -> str:

@@ -7,6 +7,7 @@ the daemon's parts see the integers and float32 values a socket would give them.
 
 import json
 import math
+import struct
 import time
 from collections import Counter
 from pathlib import Path
@@ -19,7 +20,8 @@ from fixedwing.geodesy import GeodeticOrigin
 from fixedwing.mission import load_mission
 from fixedwing.thrust import ThrustMap
 from rta.barriers.base import BarrierRow, RowBlock
-from rta.daemon.core import RTACore
+from rta.daemon.core import STATUSTEXT_BYTES, RTACore, _short_names
+from rta.daemon.echo_check import EchoCheck
 from rta.daemon.logs import InterventionLog
 from rta.daemon.own_state import CLOCK_JUMP_SILENCE_S, OwnState
 from rta.daemon.traffic import TrafficTable
@@ -493,6 +495,9 @@ def vfr_hud(airspeed=25.0):
         (position(1000, x=math.nan), "position_non_finite"),
         (position(1000, z=-math.inf), "position_non_finite"),
         (position(1000, y=2.0e7), "position_out_of_range"),
+        # 1,000 km below the ground (an audit: the RTA commanded a full climb for it)
+        (position(1000, z=1.0e6), "position_out_of_range"),
+        (position(1000, z=-7.1e4), "position_out_of_range"),
         (
             over_the_wire(ENCODER.local_position_ned_encode(1000, 0, 0, -150, math.nan, 0, 0)),
             "velocity_non_finite",
@@ -518,6 +523,13 @@ def test_impossible_own_state_is_rejected_and_counted(msg, reason):
     after = own.sample(0.9)
     np.testing.assert_array_equal(after.x, before.x)  # the last good value is kept
     assert np.all(np.isfinite(after.x))
+
+
+def test_an_own_position_up_to_70_km_above_or_below_the_origin_is_believed():
+    own = OwnState()
+    for t_ms, z in ((1000, -6.9e4), (1100, 6.9e4), (1200, -150.0)):
+        assert own.offer(position(t_ms, z=z))
+    assert not own.rejected
 
 
 def test_the_sample_is_as_old_as_its_oldest_part():
@@ -1308,6 +1320,32 @@ def test_inside_a_collision_sphere_every_setpoint_says_separation_is_lost():
     assert {m.severity for m in statustexts} == {mavlink2.MAV_SEVERITY_CRITICAL}
 
 
+def test_a_setpoint_beyond_the_vehicle_limits_is_clipped_counted_and_logged(caplog):
+    """A nominal roll rate of 1.5 rad/s (the box: 60 deg/s) went out as 1.047 with no
+    count and no line (a black-box audit of 2026-12-25)."""
+    core = ready_core()
+    with caplog.at_level("WARNING", logger="rta"):
+        replies = core.handle(setpoint(1000, (0.0, 1.5, 0.0)))
+    (command,) = [m for m in replies if m.get_type() == "SET_ATTITUDE_TARGET"]
+    assert command.body_roll_rate == pytest.approx(math.radians(60.0))
+    assert core.counters["setpoint_clipped"] == 1
+    assert "roll rate P (rad/s) 1.5 outside [-1.047, 1.047]" in caplog.text
+    core.handle(setpoint(1020, (0.0, 0.5, 0.0)))
+    assert core.counters["setpoint_clipped"] == 1, "one inside the limits is not counted"
+
+
+def test_a_statustext_names_only_whole_objects_and_counts_the_rest():
+    """Three names did not fit the 50 bytes of "RTA intervening: ...": the third went out
+    as "icao-C0", another address (a black-box audit of 2026-12-25)."""
+    rows = [f"c3bf:icao-C0000{i}+backstep" for i in (3, 2, 1)]
+    room = STATUSTEXT_BYTES - len("RTA intervening: ")
+    assert _short_names(rows, room) == "icao-C00003, icao-C00002 +1"
+    assert _short_names(rows[:2], room) == "icao-C00003, icao-C00002"
+    assert _short_names(["altitude-floor"], room) == "altitude-floor"
+    assert _short_names(rows, 5) == "+3"
+    assert _short_names([], room) == ""
+
+
 def test_an_intervention_log_line_names_the_objects_the_aircraft_is_inside(tmp_path):
     rows = RowBlock.from_rows(
         [BarrierRow("c3bf:icao-B20001", -3.0, 5.0, np.zeros(3), violated=True),
@@ -1739,6 +1777,17 @@ def test_an_autopilot_that_reports_back_the_rtas_command_is_told_to_run_inline()
     assert core.counters["interventions"] > 30
     assert core.counters["setpoint_repeats_command"] >= 30
     assert texts.count("RTA setpoint repeats its command: use --upstream") == 1
+
+
+def test_a_command_that_only_rounded_the_rates_is_not_taken_for_an_echo():
+    """In ``rta sim`` a desired roll rate of -3.8e-33 rad/s went out as 0, and the next
+    setpoint's exact 0 (a nominal controller flying straight) counted as an echo: the
+    daemon told the mock autopilot to run it inline (the encounter audit of 2026-12-25)."""
+    check = EchoCheck(np.array([-3.0, -1.0, -0.3]), np.array([3.0, 1.0, 0.3]))
+    check.commanded(np.array([0.3, -3.8e-33, 0.0]), np.array([-0.25, 0.0, 0.0]))
+    assert not check.repeats_command(0.0, -0.0)
+    check.commanded(np.array([0.3, 0.1, 0.0]), np.array([-0.25, 0.2, 0.0]))
+    assert check.repeats_command(*struct.unpack("<2f", struct.pack("<2f", 0.2, 0.0)))
 
 
 def test_a_nominal_setpoint_is_not_taken_for_an_echo():

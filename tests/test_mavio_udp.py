@@ -236,12 +236,31 @@ def test_tcp_round_trip_and_resynchronisation(endpoints):
     assert server.buffered_bytes == 0
 
 
-def test_tcp_connect_error_names_the_url():
+def test_a_tcp_autopilot_that_is_not_up_yet_is_waited_for(endpoints, caplog):
+    """Before, the daemon exited when it started before the autopilot's TCP server (an
+    audit: the aircraft then flew head-on into an intruder without the RTA)."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # bound, not listening: connection refused
-        with pytest.raises(EndpointError, match=f"tcp:127.0.0.1:{port}: cannot connect"):
-            MavEndpoint(f"tcp:127.0.0.1:{port}", 1, 1)
+        with caplog.at_level("WARNING", logger="mavio"):
+            client = endpoints(f"tcp:127.0.0.1:{port}", 1, 191)
+    assert client.peers == []
+    assert client.counters["reconnect_failed"] == 1
+    assert f"tcp:127.0.0.1:{port}: cannot connect to 127.0.0.1:{port}" in caplog.text
+    assert "trying again every 1 s" in caplog.text
+    client._transport.reconnect_interval_s = 0.0  # retry at once instead of once a second
+    server = endpoints(f"tcpin:127.0.0.1:{port}")
+    end = time.monotonic() + DEADLINE_S
+    while not client.peers and time.monotonic() < end:
+        client.poll(0.02)
+    client.send(heartbeat(client))
+    assert [m.get_type() for m in receive(server)] == ["HEARTBEAT"]
+    assert client.counters["reconnects"] == 0  # the first connection is not a reconnection
+
+
+def test_a_tcp_host_that_does_not_resolve_is_refused_at_once():
+    with pytest.raises(EndpointError, match="tcp:no-such-host.invalid:5760: cannot resolve"):
+        MavEndpoint("tcp:no-such-host.invalid:5760", 1, 1)
 
 
 def test_serial_port_round_trip_over_a_pty(endpoints):
@@ -272,9 +291,67 @@ def test_serial_port_round_trip_over_a_pty(endpoints):
         os.close(slave)
 
 
-def test_missing_serial_device_names_the_url():
-    with pytest.raises(EndpointError, match="/dev/nonexistent-mavio-test: cannot open"):
-        MavEndpoint("/dev/nonexistent-mavio-test", 1, 1)
+def test_a_serial_device_that_is_not_there_yet_is_waited_for(endpoints, caplog, tmp_path):
+    """A USB adapter enumerated after the daemon started: opened once it appears."""
+    link = tmp_path / "ttyAUTOPILOT"
+    with caplog.at_level("WARNING", logger="mavio"):
+        ep = endpoints(f"{link},57600", 1, 191)
+    assert ep.peers == [] and ep.counters["reconnect_failed"] == 1
+    assert f"cannot open {link}: No such file or directory" in caplog.text
+    master, slave = os.openpty()
+    try:
+        link.symlink_to(os.ttyname(slave))
+        ep._transport.reconnect_interval_s = 0.0
+        _assert_serial_round_trip(ep, master)
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_serial_link_that_hangs_up_is_reopened(endpoints, tmp_path):
+    """Before, a serial link that dropped (a USB adapter unplugged and plugged back)
+    stayed closed: the daemon ran on, deaf, and no supervisor restarted it (an audit)."""
+    link = tmp_path / "ttyAUTOPILOT"
+    master, slave = os.openpty()
+    link.symlink_to(os.ttyname(slave))
+    ep = endpoints(f"{link},57600", 1, 191)
+    ep._transport.reconnect_interval_s = 0.0
+    _assert_serial_round_trip(ep, master)
+    os.close(master)  # hang-up: the adapter is gone
+    os.close(slave)
+    link.unlink()
+    end = time.monotonic() + DEADLINE_S
+    while ep.counters["disconnects"] == 0 and time.monotonic() < end:
+        ep.poll(0.02)
+    assert ep.counters["disconnects"] == 1 and ep.peers == []
+    master, slave = os.openpty()  # plugged back, under the same name
+    try:
+        link.symlink_to(os.ttyname(slave))
+        _assert_serial_round_trip(ep, master)
+        assert ep.counters["reconnects"] == 1
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def _assert_serial_round_trip(ep, master: int) -> None:
+    """A HEARTBEAT written to the pty's master arrives at ``ep``, within the deadline."""
+    packer = MavEndpoint("udpin:127.0.0.1:0", 1, 1)
+    try:
+        frame = packer.mav.encode_frame(heartbeat(packer))
+    finally:
+        packer.close()
+    end = time.monotonic() + DEADLINE_S
+    while not ep.peers and time.monotonic() < end:
+        ep.poll(0.02)
+    assert ep.peers, "the device was opened"
+    os.write(master, frame)
+    assert [m.get_type() for m in receive(ep)] == ["HEARTBEAT"]
+
+
+def test_a_device_that_is_not_a_serial_port_is_refused_at_once():
+    with pytest.raises(EndpointError, match="/dev/null is not a usable serial port"):
+        MavEndpoint("/dev/null", 1, 1)
 
 
 def test_tcp_client_counts_a_drop_and_reconnects(endpoints):

@@ -964,6 +964,12 @@ IMPOSSIBLE_VALUES = [
         r"expected a value <= 1000000.0, found 9000000.0$",
     ),
     case(
+        "waypoint-higher-than-the-rta-believes",
+        put("mission.waypoints_ned_m", [[0, 0, -1000], [0, 5000, -80000]]),
+        "mission.waypoints_ned_m[1][2]",
+        r"expected a value >= -70000.0, found -80000$",
+    ),
+    case(
         "waypoint-overflowing-a-float",
         put("mission.waypoints_ned_m", [[0, 0, -1000], [1e300, 0, -1000]]),
         "mission.waypoints_ned_m[1][0]",

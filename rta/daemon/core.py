@@ -81,6 +81,10 @@ log = logging.getLogger("rta.daemon")
 
 INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
+#: Length of a STATUSTEXT's text (MAVLink).
+STATUSTEXT_BYTES = 50
+#: The inputs ``[A_T, P, Q]`` as a log line names them.
+_INPUT_NAMES = ("A_T (m/s^2)", "roll rate P (rad/s)", "pitch rate Q (rad/s)")
 #: MAVLink ids of the own-state streams the filter needs.
 _STREAM_IDS = {kind: getattr(mavlink2, f"MAVLINK_MSG_ID_{kind}") for kind in PART_OF}
 #: What a refused ATTITUDE_TARGET's reason means, for the STATUSTEXT (at most 32 bytes).
@@ -125,14 +129,23 @@ class Answer:
         self.result = result
 
 
-def _short_names(row_names: Iterable[str]) -> str:
-    """The objects of barrier rows, for a STATUSTEXT's 50 bytes.
+def _short_names(row_names: Iterable[str], room: int) -> str:
+    """The objects of barrier rows in at most ``room`` characters, for a STATUSTEXT.
 
     ``c3bf:icao-A1B2C3+backstep`` is ``icao-A1B2C3``: the filter's name and the
     backstep cut the object's own name off ("...inside c3bf:icao-ABC123+backs"). Rows
-    that are not an object's (``bank-max``) keep their names.
+    that are not an object's (``bank-max``) keep their names. Only whole names are
+    given, and ``+N`` says how many did not fit: a name cut by the 50 bytes of the
+    message read as another address ("icao-C00003, icao-C00002, icao-C0").
     """
-    return ", ".join(name.split(":", 1)[-1].split("+", 1)[0] for name in row_names)
+    names = [name.split(":", 1)[-1].split("+", 1)[0] for name in row_names]
+    for shown in range(len(names), 0, -1):
+        text = ", ".join(names[:shown])
+        if shown < len(names):
+            text += f" +{len(names) - shown}"
+        if len(text) <= room:
+            return text
+    return f"+{len(names)}" if names else ""
 
 
 class RTACore:
@@ -188,6 +201,9 @@ class RTACore:
         self._newest_setpoint_ms: int | None = None
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
         self._echo = EchoCheck(*mission.vehicle.input_box())
+        self._input_box = tuple(
+            zip(*(b.tolist() for b in mission.vehicle.input_box()), strict=True)
+        )
         self._slow_streams = SlowStreams(mission.rta.stale_after_s)
         self._last_infeasible_ms: int | None = None
         self._intervening = False
@@ -545,6 +561,9 @@ class RTACore:
         filter_s = time.perf_counter() - started
         self.filter_times.add(filter_s)
         self.counters["setpoints_answered"] += 1
+        beyond = self._beyond_limits(setpoint.u_des)
+        if beyond:
+            self.count("setpoint_clipped", f"setpoint beyond vehicle.limits, clipped: {beyond}")
         if result.dropped:
             self.count(
                 "setpoints_objects_left_out",
@@ -557,6 +576,20 @@ class RTACore:
         self.last_answer = Answer(setpoint, result)
         self._echo.commanded(setpoint.u_des, result.u)
         return [self._command(setpoint, sample.x, result), *self._reports(setpoint, result)]
+
+    def _beyond_limits(self, u_des: np.ndarray) -> str:
+        """What of ``u_des`` lies outside the vehicle's input box, or "" (on floats).
+
+        The filter clips it to the box, as the autopilot would; counted and logged so that
+        a nominal controller asking for more than the mission file allows is not silent.
+        """
+        parts = []
+        for name, value, (low, high) in zip(
+            _INPUT_NAMES, u_des.tolist(), self._input_box, strict=True
+        ):
+            if not low <= value <= high:
+                parts.append(f"{name} {value:.4g} outside [{low:.4g}, {high:.4g}]")
+        return ", ".join(parts)
 
     def _command(
         self, setpoint: DesiredSetpoint, x: np.ndarray, result: FilterResult
@@ -601,15 +634,21 @@ class RTACore:
             self.counters["interventions"] += 1
             # a filter that toggles at every setpoint would otherwise report every other one
             if not self._intervening and self._report_due("intervening", setpoint.time_boot_ms):
-                names = _short_names(r.name for r in result.active_rows[:3]) or result.status
-                out.append(self.status(mavlink2.MAV_SEVERITY_WARNING, f"RTA intervening: {names}"))
+                prefix = "RTA intervening: "
+                names = _short_names(
+                    (r.name for r in result.active_rows[:3]), STATUSTEXT_BYTES - len(prefix)
+                )
+                out.append(
+                    self.status(mavlink2.MAV_SEVERITY_WARNING, prefix + (names or result.status))
+                )
         self._intervening = result.intervened
         if result.violated:
             self.count(
                 "inside_collision_sphere", f"RTA separation lost: inside {', '.join(result.inside)}"
             )
             if self._report_due("inside_collision_sphere", setpoint.time_boot_ms):
-                text = f"RTA separation lost: inside {_short_names(result.inside)}"
+                prefix = "RTA separation lost: inside "
+                text = prefix + _short_names(result.inside, STATUSTEXT_BYTES - len(prefix))
                 out.append(self.status(mavlink2.MAV_SEVERITY_CRITICAL, text))
         return out
 
@@ -744,8 +783,10 @@ class RTACore:
         return [self.status(mavlink2.MAV_SEVERITY_CRITICAL, f"RTA holding: {text}")]
 
     def status(self, severity: int, text: str) -> mavlink2.MAVLink_message:
-        """A STATUSTEXT (cut to MAVLink's 50 bytes)."""
-        return self.encoder.statustext_encode(severity, text.encode("ascii", "replace")[:50])
+        """A STATUSTEXT (cut to MAVLink's :data:`STATUSTEXT_BYTES`)."""
+        return self.encoder.statustext_encode(
+            severity, text.encode("ascii", "replace")[:STATUSTEXT_BYTES]
+        )
 
     def count(self, reason: str, text: str, n: int = 1) -> None:
         """Count every event (``n`` at once); log at most one line per reason every few seconds."""

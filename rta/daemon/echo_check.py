@@ -10,18 +10,22 @@ between the offboard controller and the autopilot (``--upstream``).
 An echo is recognised when a setpoint's roll and pitch rates are exactly, as the 32-bit
 floats of the wire, those of the last command that changed them. A command that passed
 the rates on unchanged is not compared: a nominal controller that holds its setpoint
-would repeat it too; nor one with a rate at a bound of the input box, where a nominal
-controller's own saturation can give the same number.
+would repeat it too; nor one that changed them by less than :data:`MIN_CHANGE_RADPS`
+(the QP's rounding: a desired roll rate of -3.8e-33 rad/s answered with 0, and the next
+setpoint's exact 0 was taken for an echo in `rta sim`); nor one with a rate at a bound of
+the input box, where a nominal controller's own saturation can give the same number.
 """
 
 import struct
 
 import numpy as np
 
-__all__ = ["ECHOES_TO_REPORT", "EchoCheck"]
+__all__ = ["ECHOES_TO_REPORT", "MIN_CHANGE_RADPS", "EchoCheck"]
 
 #: Echoes in a row before they are reported on the link.
 ECHOES_TO_REPORT = 3
+#: Smallest change of a rate (rad/s) that makes a command worth comparing.
+MIN_CHANGE_RADPS = 1e-6
 _FLOAT32_PAIR = struct.Struct("<2f")
 
 
@@ -44,14 +48,14 @@ class EchoCheck:
     def commanded(self, u_des: np.ndarray, u: np.ndarray) -> None:
         """Note a command ``u`` for ``u_des`` (``[A_T, P, Q]``, inside the box).
 
-        Its rates are kept if it changed them and neither is at a bound. On floats: this
-        runs for every setpoint answered.
+        Its rates are kept if it changed them by :data:`MIN_CHANGE_RADPS` or more and
+        neither is at a bound. On floats: this runs for every setpoint answered.
         """
         _, p, q = u.tolist()
-        rates = _on_the_wire(p, q)
+        _, p_des, q_des = u_des.tolist()
         inside = self._p_lo < p < self._p_hi and self._q_lo < q < self._q_hi
-        changed = rates != _on_the_wire(*u_des.tolist()[1:3])
-        self._changed = rates if inside and changed else None
+        changed = max(abs(p - p_des), abs(q - q_des)) >= MIN_CHANGE_RADPS
+        self._changed = _on_the_wire(p, q) if inside and changed else None
 
     def repeats_command(self, roll_rate_radps: float, pitch_rate_radps: float) -> bool:
         """Whether a setpoint with these rates (rad/s, as received) repeats the last change."""

@@ -6,8 +6,9 @@ time (``time_boot_ms``; VFR_HUD has none and takes the latest vehicle time seen)
 is kept, so the age of every part can be judged against the setpoint it is used
 for, on the autopilot's clock: in lockstep or faster-than-real-time runs the wall
 clock says nothing about how old a sample is. Values that no aircraft can have
-(NaN, infinite, pitch beyond 90 deg, negative airspeed, speeds beyond 1000 m/s)
-are rejected and counted, and so is a sample older than the one already held (a
+(NaN, infinite, pitch beyond 90 deg, negative airspeed, speeds beyond 1000 m/s, a
+position 70 km or more above or below the origin, or 10,000 km from it) are rejected
+and counted, and so is a sample older than the one already held (a
 reordered datagram).
 
 The position is carried to the setpoint's time along LOCAL_POSITION_NED's own
@@ -55,7 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fixedwing.plausible import MAX_AIRSPEED_MPS
+from fixedwing.plausible import MAX_AIRSPEED_MPS, OWN_MAX_ABS_DOWN_M
 
 __all__ = [
     "LOCAL_JUMP_M",
@@ -222,7 +223,10 @@ class OwnState:
             velocity = (float(msg.vx), float(msg.vy), float(msg.vz))
             if not all(math.isfinite(v) for v in position):
                 return self._reject("position_non_finite")
-            if max(abs(v) for v in position) > _MAX_POSITION_M:
+            if (
+                max(abs(position[0]), abs(position[1])) > _MAX_POSITION_M
+                or abs(position[2]) > OWN_MAX_ABS_DOWN_M
+            ):
                 return self._reject("position_out_of_range")
             if not all(math.isfinite(v) for v in velocity):
                 return self._reject("velocity_non_finite")
