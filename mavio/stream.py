@@ -26,6 +26,7 @@ import abc
 import collections
 import errno
 import itertools
+import logging
 import os
 import selectors
 import socket
@@ -268,6 +269,8 @@ class _Reopening(_StreamTransport):
         if self._opened_before:
             self.counters["reconnects"] += 1
             self.log.warning("reconnect", "%s: reconnected", self.url.text)
+        elif not starting:  # the failures were logged: say that it came
+            self.log.log(logging.INFO, "connect", "%s: connected", self.url.text)
         self._opened_before = True
 
     @abc.abstractmethod

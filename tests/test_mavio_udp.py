@@ -251,8 +251,10 @@ def test_a_tcp_autopilot_that_is_not_up_yet_is_waited_for(endpoints, caplog):
     client._transport.reconnect_interval_s = 0.0  # retry at once instead of once a second
     server = endpoints(f"tcpin:127.0.0.1:{port}")
     end = time.monotonic() + DEADLINE_S
-    while not client.peers and time.monotonic() < end:
-        client.poll(0.02)
+    with caplog.at_level("INFO", logger="mavio"):
+        while not client.peers and time.monotonic() < end:
+            client.poll(0.02)
+    assert f"tcp:127.0.0.1:{port}: connected" in caplog.text
     client.send(heartbeat(client))
     assert [m.get_type() for m in receive(server)] == ["HEARTBEAT"]
     assert client.counters["reconnects"] == 0  # the first connection is not a reconnection
