@@ -65,24 +65,21 @@ def merge_overlapping(
     if len(objects) < 2:
         return None
     centre = objects.position_ned_m
-    velocity = objects.velocity_ned_mps
     radius = objects.radius_m
+    apart = centre[:, None, :] - centre[None, :, :]
+    reach_sq = (radius[:, None] + radius[None, :]) ** 2
+    sphere = ~objects.cylinder
+    linked = ((apart * apart).sum(axis=2) < reach_sq) & sphere[:, None] & sphere[None, :]
+    np.fill_diagonal(linked, False)
+    if not linked.any():  # the common case, decided before the times are computed
+        return None
+    velocity = objects.velocity_ned_mps
     p = centre - aircraft.position_ned_m
     v = velocity - aircraft.velocity_ned_mps
     closest_s = np.clip(-row_dot(p, v) / np.maximum(row_dot(v, v), _MIN_CLOSING_SQ), 0.0, horizon_s)
     until_s = np.maximum(closest_s[:, None], closest_s[None, :])
-    apart = centre[:, None, :] - centre[None, :, :]
-    drift = velocity[:, None, :] - velocity[None, :, :]
-    reach_sq = (radius[:, None] + radius[None, :]) ** 2
-    later = apart + drift * until_s[:, :, None]
-    sphere = ~objects.cylinder
-    linked = (
-        (np.einsum("ijk,ijk->ij", apart, apart) < reach_sq)
-        & (np.einsum("ijk,ijk->ij", later, later) < reach_sq)
-        & sphere[:, None]
-        & sphere[None, :]
-    )
-    np.fill_diagonal(linked, False)
+    later = apart + (velocity[:, None, :] - velocity[None, :, :]) * until_s[:, :, None]
+    linked &= (later * later).sum(axis=2) < reach_sq
     if not linked.any():
         return None
     groups = [
