@@ -11,6 +11,7 @@
 """
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ from fixedwing.mission import (
     Mission,
     load_mission,
 )
+from rta.filter.policy import policy_for
 from rta.sim.closed_loop import simulate
 from tests.support.flights import simulated
 from tests.support.missions import (
@@ -232,7 +234,8 @@ def test_intruders_abreast_with_no_gap_between_them_are_passed_around(
     safe reference found no yaw rate for both, did not turn, and, with the way up blocked
     10 m below the ceiling, ``c3bf-backstep`` flew into one of them (clearance -4.0 m of a
     pair, 445 infeasible steps; of five -4.0 m). The reference now sees them as one
-    sphere (``rta.filter.clusters``) and turns around all of them. ``molnar``, whose
+    sphere (``rta.filter.clusters``) when their own rows cannot all hold, and turns
+    around all of them. ``molnar``, whose
     reference sees each object on its own, clears them by more than 100 m."""
     mission = side_by_side_mission(count, altitude_m=altitude_m, below_m=below_m)
     result = simulate(mission.with_filter(filter_name), keep_trace=False).result
@@ -242,6 +245,19 @@ def test_intruders_abreast_with_no_gap_between_them_are_passed_around(
     if filter_name == "c3bf-backstep":
         assert result["infeasible_steps"] < 30
         assert result["control_effort"] < 10.0
+
+
+def test_where_each_intruders_own_row_can_hold_the_merge_changes_nothing(monkeypatch):
+    """A pair abreast mid-air, cleared by climbing over it: the reference's own rows hold,
+    so it flies as a filter that never merges. A first version merged whenever the
+    spheres overlapped and turned 60 m where a 7 m climb had cleared a pair 58 m apart."""
+    mission = side_by_side_mission(2, spacing_m=58.0, altitude_m=200.0, below_m=0.0)
+    mission = mission.with_filter("c3bf-backstep")
+    merged = simulate(mission, keep_trace=False).result
+    plain = replace(policy_for(mission.rta), merges_threats=False)
+    monkeypatch.setattr("rta.filter.safety_filter.policy_for", lambda rta: plain)
+    assert simulate(mission, keep_trace=False).result == merged
+    assert merged["collision"] is False
 
 
 def test_an_obstacle_too_tall_to_climb_over_is_turned_around():

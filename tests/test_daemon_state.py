@@ -1332,6 +1332,9 @@ def test_a_setpoint_beyond_the_vehicle_limits_is_clipped_counted_and_logged(capl
     assert "roll rate P (rad/s) 1.5 outside [-1.047, 1.047]" in caplog.text
     core.handle(setpoint(1020, (0.0, 0.5, 0.0)))
     assert core.counters["setpoint_clipped"] == 1, "one inside the limits is not counted"
+    # at the limit, which the wire's float32 rounds to 1.0471976 > 1.04719755
+    core.handle(setpoint(1040, (0.0, math.radians(60.0), 0.0)))
+    assert core.counters["setpoint_clipped"] == 1, "one at the limit is not counted"
 
 
 def test_a_statustext_names_only_whole_objects_and_counts_the_rest():

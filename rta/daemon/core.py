@@ -83,6 +83,8 @@ INFEASIBLE_VALUE_NAME = b"RTA_INFEAS"
 _REPORT_PERIOD_S = 2.0
 #: Length of a STATUSTEXT's text (MAVLink).
 STATUSTEXT_BYTES = 50
+#: Relative rounding of a 32-bit float (MAVLink's fields), with room.
+_FLOAT32_ROUNDING = 1e-6
 #: The inputs ``[A_T, P, Q]`` as a log line names them.
 _INPUT_NAMES = ("A_T (m/s^2)", "roll rate P (rad/s)", "pitch rate Q (rad/s)")
 #: MAVLink ids of the own-state streams the filter needs.
@@ -582,12 +584,15 @@ class RTACore:
 
         The filter clips it to the box, as the autopilot would; counted and logged so that
         a nominal controller asking for more than the mission file allows is not silent.
+        A value at a bound that the wire's 32-bit float rounded outwards (1.0472 for 60
+        deg/s) is not beyond it.
         """
         parts = []
         for name, value, (low, high) in zip(
             _INPUT_NAMES, u_des.tolist(), self._input_box, strict=True
         ):
-            if not low <= value <= high:
+            slack = _FLOAT32_ROUNDING * max(abs(low), abs(high))
+            if not low - slack <= value <= high + slack:
                 parts.append(f"{name} {value:.4g} outside [{low:.4g}, {high:.4g}]")
         return ", ".join(parts)
 

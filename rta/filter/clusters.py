@@ -1,50 +1,121 @@
-"""Objects with no gap between them, seen as one by the safe kinematic reference.
+"""Threats with no gap between them, seen as one by the safe kinematic reference.
 
 The collision cone of one object points its row at the nearest way out of that
-cone. Two intruders side by side, whose collision spheres overlap (a formation,
-a pair straddling the path), leave no gap to fly through, and their nearest ways
-out point at each other: the left one's row asks for a right turn, the right
+cone. Two intruders side by side whose collision spheres leave no gap where the
+aircraft meets them (a formation, a pair straddling the path), have nearest ways
+out that point at each other: the left one's row asks for a right turn, the right
 one's for a left turn. The kinematic filter that gives backstepping its ``R*``
-(:mod:`rta.filter.kinematic`) then finds no yaw rate that holds both rows, and
-its least-violating compromise is no turn at all, while up or down is the last
-way out each row can agree on. With the way up blocked by the ceiling (or down
-by the floor) that compromise flew `c3bf-backstep` into one of a pair met head-on
-10 m below the ceiling, with 30 m of descent free (the encounter audit of
-2026-12-25, design notes).
+(:mod:`rta.filter.kinematic`) then finds no yaw rate that holds both rows, and its
+least-violating compromise is no turn at all, while up or down is the last way out
+each row can agree on. With the way up blocked by the ceiling (or down by the
+floor) that compromise flew ``c3bf-backstep`` into one of a pair met head-on 10 m
+below the ceiling, with 30 m of descent free (the encounter audit of 2026-12-25,
+design notes).
 
-:func:`merge_overlapping` replaces each such group, for the kinematic reference
-only, by one sphere that contains all of its members from now to the time the
-aircraft passes them, so the reference sees one cone and turns one way around
-all of them. The main filter's rows stay one per object: safety is still judged
-on every member. A group is formed from spheres only (a tower's cylinder has no
-sphere to merge), by pairs whose collision spheres overlap both now and at the
-later of the two objects' closest approaches to the aircraft (within the
-horizon): the squared distance between two objects in constant-velocity motion
-is convex in time, so they overlap at every instant in between as well. The
-spheres' radii already hold the aircraft's radius and the margin, so overlapping
-spheres leave no gap the aircraft may use. A group whose enclosing sphere the
-aircraft is already inside is left as its members: there the nearest way out of
-each member is what the reference must follow.
+:func:`merge_threats` looks at each sphere where the aircraft will meet it: its
+*miss vector* ``m = p + v tau``, the relative position at the closest approach
+``tau`` on the present courses (within the horizon). An object is a threat when
+``|m| < r``: the aircraft is inside its cone. To clear it the aircraft must move
+its own miss point out of the disk of radius ``r`` about ``m``. Two spheres whose
+disks overlap, ``|m_i - m_j| < r_i + r_j``, leave no gap between them, and a group
+of such spheres that holds a threat is replaced, for the kinematic reference only,
+by one sphere whose disk holds all of theirs: centred on the mean miss vector,
+with radius ``max |m_k - m_mean| + r_k``, moving with the mean relative velocity.
+The reference then sees one cone and turns one way around the whole group. The
+main filter's rows stay one per object: safety is still judged on every member.
 
-The enclosing sphere is larger than the union of its members (a wall of five
-intruders 35 m apart becomes one sphere of about 100 m radius), so the reference
-may turn further than the members alone would need; it never turns less.
+- Traffic that is no threat is never merged (a formation in trail passing 80 m
+  abeam: merged by a first version, whose enclosing sphere of the whole line made
+  the aircraft climb 47 m for nothing).
+- Two intruders abreast at different speeds meet the aircraft at different times,
+  but their miss vectors still straddle it: they merge (the first version merged
+  only spheres that overlapped in space, and missed them).
+- A pair that linked at the last step stays linked until its disks are
+  :data:`STICKY_REACH` times their reach apart: miss vectors move with the
+  aircraft's own turn, and a group that formed and parted at alternate steps at the
+  threshold made the roll rate bang-bang and the aircraft collide (the re-audit).
+- Towers (cylinders) are not merged, and nor is a group whose merged sphere the
+  aircraft is already inside: there each member's own nearest way out is what the
+  reference must follow.
+- A group is not merged for the first time once it is too close to be turned around:
+  when its mean closest approach is sooner than the time to roll to the bank limit and
+  move the miss point sideways by the merged radius at that bank's lateral
+  acceleration. A pair parting at 0.3 m/s that the aircraft was already passing between
+  on the members' own rows was merged 4 s before it, and the late turn around the
+  group's 58 m sphere passed one of them at 1.7 m where the rows alone kept 13.4 m.
+
+The merged disk is larger than the union of its members, so the reference may turn
+further than the members alone would need; it never turns less.
 """
+
+import math
+from typing import NamedTuple
 
 import numpy as np
 
 from rta.barriers.base import AircraftKinematics
 from rta.barriers.relative import ObjectSet, row_dot
 
-__all__ = ["merge_overlapping"]
+__all__ = ["STICKY_REACH", "Merge", "TurnPerformance", "merge_threats"]
 
+#: A pair linked at the last step stays linked up to this multiple of ``r_i + r_j``.
+STICKY_REACH = 1.25
 _MIN_CLOSING_SQ = 1e-12
+_G_MPS2 = 9.81
 
 
-def merge_overlapping(
-    aircraft: AircraftKinematics, objects: ObjectSet, horizon_s: float
-) -> ObjectSet | None:
-    """``objects`` with every group of overlapping spheres as one enclosing sphere.
+class TurnPerformance(NamedTuple):
+    """How fast the aircraft can move its path sideways: bank limit and roll rate.
+
+    Attributes
+    ----------
+    bank_rad : float
+        Bank limit (rad).
+    roll_rate_radps : float
+        Largest roll rate (rad/s).
+    """
+
+    bank_rad: float
+    roll_rate_radps: float
+
+    def time_to_move_s(self, distance_m: float) -> float:
+        """Time (s) to roll to the bank limit, then move ``distance_m`` sideways.
+
+        At the bank limit the lateral acceleration is ``g tan(bank)``; the roll-in is
+        counted whole, without the little it moves the aircraft.
+        """
+        lateral_mps2 = _G_MPS2 * math.tan(self.bank_rad)
+        return self.bank_rad / self.roll_rate_radps + math.sqrt(2.0 * distance_m / lateral_mps2)
+
+
+class Merge(NamedTuple):
+    """What :func:`merge_threats` found.
+
+    Attributes
+    ----------
+    objects : ObjectSet or None
+        The objects for the kinematic reference, each group as one sphere at the
+        place of its soonest member (named ``"a+b+..."``); None when no group formed.
+    links : frozenset of tuple of str
+        The linked pairs of object names (each pair in sorted order) of the groups
+        merged, for the next step's :data:`STICKY_REACH`.
+    """
+
+    objects: ObjectSet | None
+    links: frozenset[tuple[str, str]]
+
+
+_NONE = Merge(None, frozenset())
+
+
+def merge_threats(
+    aircraft: AircraftKinematics,
+    objects: ObjectSet,
+    horizon_s: float,
+    turn: TurnPerformance,
+    links_before: frozenset[tuple[str, str]] = frozenset(),
+) -> Merge:
+    """``objects`` with every group of threats with no gap between them as one sphere.
 
     Parameters
     ----------
@@ -54,42 +125,64 @@ def merge_overlapping(
         The selected objects, soonest in reach first (:func:`rta.filter.nearby.select_nearby`).
     horizon_s : float
         Latest closest approach considered (s): ``rta.horizon_s``.
-
-    Returns
-    -------
-    ObjectSet or None
-        None when no group formed (use ``objects`` as they are). Otherwise one entry
-        per group, at the place of its soonest member, named ``"a+b+..."``, with the
-        group's mean velocity; ungrouped objects unchanged.
+    turn : TurnPerformance
+        How fast the aircraft can move its miss point sideways.
+    links_before : frozenset of tuple of str
+        :attr:`Merge.links` of the last step.
     """
     if len(objects) < 2:
-        return None
-    centre = objects.position_ned_m
-    radius = objects.radius_m
-    apart = centre[:, None, :] - centre[None, :, :]
-    reach_sq = (radius[:, None] + radius[None, :]) ** 2
+        return _NONE
     sphere = ~objects.cylinder
-    linked = ((apart * apart).sum(axis=2) < reach_sq) & sphere[:, None] & sphere[None, :]
-    np.fill_diagonal(linked, False)
-    if not linked.any():  # the common case, decided before the times are computed
-        return None
-    velocity = objects.velocity_ned_mps
-    p = centre - aircraft.position_ned_m
-    v = velocity - aircraft.velocity_ned_mps
+    p = objects.position_ned_m - aircraft.position_ned_m
+    v = objects.velocity_ned_mps - aircraft.velocity_ned_mps
     closest_s = np.clip(-row_dot(p, v) / np.maximum(row_dot(v, v), _MIN_CLOSING_SQ), 0.0, horizon_s)
-    until_s = np.maximum(closest_s[:, None], closest_s[None, :])
-    later = apart + (velocity[:, None, :] - velocity[None, :, :]) * until_s[:, :, None]
-    linked &= (later * later).sum(axis=2) < reach_sq
+    miss = p + v * closest_s[:, None]
+    radius = objects.radius_m
+    threat = sphere & (row_dot(miss, miss) < radius * radius)
+    if not threat.any():  # the common case, decided before the pairs are looked at
+        return _NONE
+    apart = miss[:, None, :] - miss[None, :, :]
+    apart_sq = (apart * apart).sum(axis=2)
+    reach_sq = (radius[:, None] + radius[None, :]) ** 2
+    linked = apart_sq < reach_sq
+    if links_before:
+        index = {name: i for i, name in enumerate(objects.names)}
+        for a, b in links_before:
+            i, j = index.get(a), index.get(b)
+            if (
+                i is not None
+                and j is not None
+                and apart_sq[i, j] < STICKY_REACH**2 * reach_sq[i, j]
+            ):
+                linked[i, j] = linked[j, i] = True
+    linked &= sphere[:, None] & sphere[None, :]
+    np.fill_diagonal(linked, False)
     if not linked.any():
-        return None
-    groups = [
-        g
-        for g in _connected_groups(linked)
-        if len(g) == 1 or not _inside_enclosure(aircraft, objects, g, until_s)
-    ]
-    if all(len(g) == 1 for g in groups):
-        return None
-    return ObjectSet.concat([_enclosure(objects, g, until_s) for g in groups])
+        return _NONE
+    names = objects.names
+    groups, links = [], set()
+    for group in _connected_groups(linked):
+        if len(group) > 1 and threat[group].any():
+            merged = _merged_sphere(aircraft, objects, group, miss, v, closest_s)
+            pairs = {
+                _pair(names[i], names[j]) for i in group for j in group if i < j and linked[i, j]
+            }
+            if merged is not None and (
+                pairs & links_before
+                or float(closest_s[group].mean()) >= turn.time_to_move_s(merged.radius_m[0])
+            ):
+                groups.append(merged)
+                links |= pairs
+                continue
+        groups.extend(objects.take(np.array([i])) for i in group)
+    if len(groups) == len(objects):
+        return _NONE
+    return Merge(ObjectSet.concat(groups), frozenset(links))
+
+
+def _pair(a: str, b: str) -> tuple[str, str]:
+    """A link's key, the same whichever object comes first in the step's order."""
+    return (a, b) if a <= b else (b, a)
 
 
 def _connected_groups(linked: np.ndarray) -> list[np.ndarray]:
@@ -110,45 +203,29 @@ def _connected_groups(linked: np.ndarray) -> list[np.ndarray]:
     return groups
 
 
-def _enclosing_sphere(
-    objects: ObjectSet, group: np.ndarray, until_s: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Centre (m), velocity (m/s) and radius (m) of a sphere holding ``group`` until it is passed.
+def _merged_sphere(
+    aircraft: AircraftKinematics,
+    objects: ObjectSet,
+    group: np.ndarray,
+    miss: np.ndarray,
+    velocity: np.ndarray,
+    closest_s: np.ndarray,
+) -> ObjectSet | None:
+    """One sphere whose miss disk holds the group's, or None if the aircraft is inside it.
 
-    The centre moves with the members' mean velocity. A member's distance from it
-    is the norm of a linear function of time, so its largest value over ``[0, T]``
-    is at an end: ``T`` is the group's latest closest approach.
+    It moves with the members' mean relative velocity and is placed so that at their
+    mean closest approach its relative position is their mean miss vector.
     """
-    centre = objects.position_ned_m[group]
-    velocity = objects.velocity_ned_mps[group]
-    mean_centre = centre.mean(axis=0)
-    mean_velocity = velocity.mean(axis=0)
-    end_s = float(until_s[np.ix_(group, group)].max())
-    offset_now = centre - mean_centre
-    offset_end = offset_now + (velocity - mean_velocity) * end_s
-    reach = np.maximum(
-        np.sqrt(row_dot(offset_now, offset_now)), np.sqrt(row_dot(offset_end, offset_end))
-    )
-    return mean_centre, mean_velocity, float((reach + objects.radius_m[group]).max())
-
-
-def _inside_enclosure(
-    aircraft: AircraftKinematics, objects: ObjectSet, group: np.ndarray, until_s: np.ndarray
-) -> bool:
-    """Whether the aircraft is inside the enclosing sphere of ``group`` now."""
-    centre, _, radius = _enclosing_sphere(objects, group, until_s)
-    offset = centre - aircraft.position_ned_m
-    return float(offset @ offset) <= radius * radius
-
-
-def _enclosure(objects: ObjectSet, group: np.ndarray, until_s: np.ndarray) -> ObjectSet:
-    """``group`` as one object: itself when alone, else its enclosing sphere."""
-    if len(group) == 1:
-        return objects.take(group)
-    centre, velocity, radius = _enclosing_sphere(objects, group, until_s)
+    mean_miss = miss[group].mean(axis=0)
+    offset = miss[group] - mean_miss
+    radius = float((np.sqrt(row_dot(offset, offset)) + objects.radius_m[group]).max())
+    mean_velocity = velocity[group].mean(axis=0)
+    relative = mean_miss - mean_velocity * float(closest_s[group].mean())
+    if float(relative @ relative) <= radius * radius:
+        return None
     return ObjectSet.spheres(
         ("+".join(objects.names[i] for i in group),),
-        centre[None, :],
-        velocity[None, :],
+        (aircraft.position_ned_m + relative)[None, :],
+        (aircraft.velocity_ned_mps + mean_velocity)[None, :],
         np.array([radius]),
     )

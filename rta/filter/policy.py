@@ -12,7 +12,7 @@ name                       barrier per object           yaw-rate reference ``R*`
 =========================  ===========================  ===========================
 
 Every filter except ``none`` also keeps the flight-envelope rows. ``c3bf-backstep``'s
-safe reference sees spheres with no gap between them as one (:mod:`rta.filter.clusters`);
+safe reference sees threats with no gap between them as one (:mod:`rta.filter.clusters`);
 ``molnar``'s, the seed authors' baseline, sees every object on its own.
 """
 
@@ -43,15 +43,16 @@ class FilterPolicy:
         Where ``R*`` of the backstepping comes from (``"none"``: not backstepped).
     backstep_scale : float
         ``lambda`` (cone) or ``mu_e`` (Molnar).
-    merges_overlapping : bool
-        The safe reference sees overlapping spheres as one (:mod:`rta.filter.clusters`).
+    merges_threats : bool
+        The safe reference sees threats with no gap between them as one
+        (:mod:`rta.filter.clusters`).
     """
 
     name: str
     barrier: ObstacleFamily | None
     yaw_reference: YawReference
     backstep_scale: float
-    merges_overlapping: bool = False
+    merges_threats: bool = False
 
 
 def policy_for(rta: RTA) -> FilterPolicy:
@@ -61,7 +62,7 @@ def policy_for(rta: RTA) -> FilterPolicy:
         "none": FilterPolicy("none", None, "none", rta.lambda_),
         "c3bf": FilterPolicy("c3bf", cone, "none", rta.lambda_),
         "c3bf-backstep": FilterPolicy(
-            "c3bf-backstep", cone, "safe", rta.lambda_, merges_overlapping=True
+            "c3bf-backstep", cone, "safe", rta.lambda_, merges_threats=True
         ),
         "c3bf-backstep-nominal": FilterPolicy(
             "c3bf-backstep-nominal", cone, "nominal", rta.lambda_

@@ -5,9 +5,9 @@ One :meth:`SafetyFilter.step` per setpoint:
 1. evaluate the Dubins model at the current state (:class:`AircraftKinematics`);
 2. select the objects within the horizon (:mod:`rta.filter.nearby`);
 3. evaluate the obstacle barrier on all of them at once; for backstepping filters,
-   find ``R*`` (the safe kinematic-level filter, for ``c3bf-backstep`` with
-   overlapping spheres seen as one, :mod:`rta.filter.clusters`; or the nominal
-   ``R_d``) and its rate, and backstep the obstacle rows;
+   find ``R*`` (the safe kinematic-level filter, for ``c3bf-backstep`` with threats
+   that leave no gap between them seen as one, :mod:`rta.filter.clusters`; or the
+   nominal ``R_d``) and its rate, and backstep the obstacle rows;
 4. add the flight-envelope rows and solve the CBF-QP (:mod:`rta.filter.solve`).
 
 The result is always finite and inside the input box. It is never the unfiltered
@@ -30,13 +30,13 @@ from rta.barriers.base import AircraftKinematics, BarrierRow, RowBlock
 from rta.barriers.envelope import ENVELOPE_ROW_NAMES, FlightEnvelope, envelope_rows
 from rta.barriers.obstacles import ObstacleEvaluation
 from rta.barriers.relative import ObjectSet, ObjectState
-from rta.filter.clusters import merge_overlapping
+from rta.filter.clusters import TurnPerformance, merge_threats
 from rta.filter.kinematic import SafeYawRate
 from rta.filter.nearby import TrafficSnapshot, select_nearby
 from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.policy import FilterPolicy, policy_for
 from rta.filter.qp import clip_to_box
-from rta.filter.solve import StackedGains, solve_cbf_qp
+from rta.filter.solve import StackedGains, StepSolution, solve_cbf_qp
 
 __all__ = ["FilterSettings", "FilterResult", "SafetyFilter"]
 
@@ -212,6 +212,9 @@ class SafetyFilter:
             max_obstacle_rows=s.max_barriers,
         )
         self._last_reference: tuple[float, float] | None = None
+        #: Pairs of objects the safe reference saw as one at the last step (.clusters).
+        self._links: frozenset[tuple[str, str]] = frozenset()
+        self._turn = TurnPerformance(s.envelope.bank_rad, float(s.u_max[1]))
         self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
         self._gammas = StackedGains(s.gamma, s.max_barriers, s.envelope.row_gammas())
 
@@ -277,9 +280,7 @@ class SafetyFilter:
                 yaw_rate_des_radps = aircraft.yaw_rate_radps
             if s.policy.yaw_reference == "safe" and obstacles is not None:
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
-                kinematic = self._kinematic.solve(
-                    aircraft, self._kinematic_rows(aircraft, selection.objects, obstacles), w_des
-                )
+                kinematic = self._safe_reference(aircraft, selection.objects, obstacles, w_des)
                 value = float(kinematic.u[2])
                 solve_time += kinematic.solve_time_s
             else:
@@ -327,17 +328,37 @@ class SafetyFilter:
         """
         return self._gammas.of(obstacle_rows)
 
-    def _kinematic_rows(
-        self, aircraft: AircraftKinematics, objects: ObjectSet, obstacles: ObstacleEvaluation
-    ) -> RowBlock:
-        """The safe reference's obstacle rows; overlapping spheres as one if the policy says so."""
+    def _safe_reference(
+        self,
+        aircraft: AircraftKinematics,
+        objects: ObjectSet,
+        obstacles: ObstacleEvaluation,
+        w_des: np.ndarray,
+    ) -> StepSolution:
+        """The safe kinematic filter's solution, whose ``u[2]`` is ``R*``.
+
+        For a policy that merges threats (:mod:`rta.filter.clusters`): only when the
+        objects' own rows cannot all hold, or a group was merged at the last step (so
+        that a merge, once made, lasts while its members stay linked). Where the rows
+        can hold, each object's own nearest way out is kept, which a merged sphere,
+        larger than its members, would overrule (a pair 58 m apart that a 7 m climb
+        cleared was merged into a 60 m turn). Both QPs' time is counted.
+        """
         policy = self.settings.policy
-        merged = None
-        if policy.merges_overlapping:
-            merged = merge_overlapping(aircraft, objects, self.settings.horizon_s)
-        if merged is None:
-            return obstacles.kinematic()
-        return policy.barrier.evaluate(aircraft, merged).kinematic()
+        own = None
+        if not policy.merges_threats or not self._links:
+            own = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
+            if not policy.merges_threats or not own.infeasible:
+                return own
+        merge = merge_threats(aircraft, objects, self.settings.horizon_s, self._turn, self._links)
+        self._links = merge.links
+        if merge.objects is None:
+            return own or self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
+        rows = policy.barrier.evaluate(aircraft, merge.objects).kinematic()
+        merged = self._kinematic.solve(aircraft, rows, w_des)
+        if own is None:
+            return merged
+        return merged._replace(solve_time_s=merged.solve_time_s + own.solve_time_s)
 
     def _reachable_yaw_rate(self, value: float, aircraft: AircraftKinematics) -> float:
         """``R_d`` (rad/s) within the coordinated yaw rate at the bank limit.
