@@ -11,10 +11,17 @@ nothing on load and which ``rta`` may import (the reverse is not allowed):
 """
 
 import importlib
+import os
 import signal
 import sys
 
 __all__ = ["launch", "main"]
+
+
+def _interrupted_while_importing(signum: int, frame: object) -> None:
+    # os._exit, not sys.exit: a SystemExit raised while an extension module initialises
+    # (numpy's, importing datetime) came out as an ImportError with its traceback, exit 1
+    os._exit(128 + signum)
 
 
 def _interrupted(signum: int, frame: object) -> None:
@@ -22,9 +29,16 @@ def _interrupted(signum: int, frame: object) -> None:
 
 
 def launch(module: str) -> int:
-    """Import ``module`` and return its ``main()``, with SIGINT exiting quietly meanwhile."""
+    """Import ``module`` and return its ``main()``, with SIGINT exiting quietly meanwhile.
+
+    While importing, nothing has been written that an exit could lose, so SIGINT ends
+    the process at once; from ``main()`` on it raises ``SystemExit(130)``, so that the
+    commands' clean-up runs.
+    """
+    signal.signal(signal.SIGINT, _interrupted_while_importing)
+    entry = importlib.import_module(module).main
     signal.signal(signal.SIGINT, _interrupted)
-    return importlib.import_module(module).main()
+    return entry()
 
 
 def main() -> int:
