@@ -32,7 +32,7 @@ from rta.barriers.obstacles import ObstacleEvaluation
 from rta.barriers.relative import ObjectSet, ObjectState
 from rta.filter.clusters import TurnPerformance, merge_threats
 from rta.filter.kinematic import SafeYawRate
-from rta.filter.nearby import TrafficSnapshot, select_nearby
+from rta.filter.nearby import Selection, TrafficSnapshot, select_nearby
 from rta.filter.piqp_backend import PiqpSolver
 from rta.filter.policy import FilterPolicy, policy_for
 from rta.filter.qp import clip_to_box
@@ -280,7 +280,7 @@ class SafetyFilter:
                 yaw_rate_des_radps = aircraft.yaw_rate_radps
             if s.policy.yaw_reference == "safe" and obstacles is not None:
                 w_des = np.array([u_des[0], u_des[2], yaw_rate_des_radps])
-                kinematic = self._safe_reference(aircraft, selection.objects, obstacles, w_des)
+                kinematic = self._safe_reference(aircraft, selection, obstacles, w_des)
                 value = float(kinematic.u[2])
                 solve_time += kinematic.solve_time_s
             else:
@@ -331,7 +331,7 @@ class SafetyFilter:
     def _safe_reference(
         self,
         aircraft: AircraftKinematics,
-        objects: ObjectSet,
+        selection: Selection,
         obstacles: ObstacleEvaluation,
         w_des: np.ndarray,
     ) -> StepSolution:
@@ -342,15 +342,23 @@ class SafetyFilter:
         that a merge, once made, lasts while its members stay linked). Where the rows
         can hold, each object's own nearest way out is kept, which a merged sphere,
         larger than its members, would overrule (a pair 58 m apart that a 7 m climb
-        cleared was merged into a 60 m turn). Both QPs' time is counted.
+        cleared was merged into a 60 m turn). Not when ``rta.max_barriers`` left objects
+        out of this step: a group made of what the cut kept changed with it from step to
+        step (with 2 of a wall of five, 0.4 m of a 13.5 m margin against 8.2 m unmerged).
+        Both QPs' time is counted.
         """
         policy = self.settings.policy
+        merges = policy.merges_threats and not selection.dropped
+        if not merges:
+            self._links = frozenset()
         own = None
-        if not policy.merges_threats or not self._links:
+        if not merges or not self._links:
             own = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
-            if not policy.merges_threats or not own.infeasible:
+            if not merges or not own.infeasible:
                 return own
-        merge = merge_threats(aircraft, objects, self.settings.horizon_s, self._turn, self._links)
+        merge = merge_threats(
+            aircraft, selection.objects, self.settings.horizon_s, self._turn, self._links
+        )
         self._links = merge.links
         if merge.objects is None:
             return own or self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
