@@ -247,24 +247,11 @@ def test_intruders_abreast_with_no_gap_between_them_are_passed_around(
         assert result["control_effort"] < 10.0
 
 
-@pytest.mark.parametrize(
-    ("mission", "why"),
-    [
-        (side_by_side_mission(2, spacing_m=58.0, altitude_m=200.0, below_m=0.0), "rows hold"),
-        (side_by_side_mission(5, spacing_m=50.0), "max_barriers cut"),
-    ],
-    ids=lambda value: value if isinstance(value, str) else None,
-)
-def test_where_the_merge_would_mislead_it_changes_nothing(monkeypatch, mission, why):
+def test_where_each_intruders_own_row_can_hold_the_merge_changes_nothing(monkeypatch):
     """A pair abreast mid-air, cleared by climbing over it: the reference's own rows hold,
-    so it flies as a filter that never merges (a first version merged whenever the
-    spheres overlapped and turned 60 m where a 7 m climb had cleared a pair 58 m apart).
-    Five abreast with ``rta.max_barriers: 2``: a group made of the two kept changed with
-    the cut at every step (0.4 m of a 13.5 m margin, against 8.2 m unmerged)."""
-    if why == "max_barriers cut":
-        mission = mission.model_copy(
-            update={"rta": mission.rta.model_copy(update={"max_barriers": 2})}
-        )
+    so it flies as a filter that never merges. A first version merged whenever the
+    spheres overlapped and turned 60 m where a 7 m climb had cleared a pair 58 m apart."""
+    mission = side_by_side_mission(2, spacing_m=58.0, altitude_m=200.0, below_m=0.0)
     mission = mission.with_filter("c3bf-backstep")
     merged = simulate(mission, keep_trace=False).result
     plain = replace(policy_for(mission.rta), merges_threats=False)

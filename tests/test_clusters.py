@@ -54,12 +54,12 @@ def test_a_pair_straddling_the_path_with_no_gap_becomes_one_sphere_holding_both(
     assert merged.radius_m[0] == pytest.approx(17.5 + RADIUS_M)
     np.testing.assert_allclose(_miss(merged), [[0.0, 0.0, 0.0]], atol=1e-9)
     np.testing.assert_allclose(merged.velocity_ned_mps, [HEAD_ON_MPS])
-    assert merge.links == {("a", "b")}
+    assert merge.groups == (frozenset({"a", "b"}),)
 
 
 def test_a_pair_with_a_gap_the_aircraft_can_use_stays_two_objects():
     # the spheres' radii hold the aircraft's radius and margin: 61 m apart leaves a gap
-    assert merge_threats(AIRCRAFT, _pair(30.5), HORIZON_S, TURN) == (None, frozenset())
+    assert merge_threats(AIRCRAFT, _pair(30.5), HORIZON_S, TURN) == (None, ())
 
 
 def test_a_formation_that_is_no_threat_is_not_merged():
@@ -118,22 +118,22 @@ def test_a_group_too_close_to_be_turned_around_is_not_merged_for_the_first_time(
         ("a", (17.5, 160.0, -300.0), HEAD_ON_MPS), ("b", (-17.5, 160.0, -300.0), HEAD_ON_MPS)
     )  # 3.6 s away
     assert merge_threats(AIRCRAFT, soon, HORIZON_S, TURN).objects is None
-    assert merge_threats(AIRCRAFT, soon, HORIZON_S, TURN, frozenset({("a", "b")})).objects
+    assert merge_threats(AIRCRAFT, soon, HORIZON_S, TURN, (frozenset({"a", "b"}),)).objects
     later = _objects(
         ("a", (17.5, 200.0, -300.0), HEAD_ON_MPS), ("b", (-17.5, 200.0, -300.0), HEAD_ON_MPS)
     )  # 4.4 s away
     assert merge_threats(AIRCRAFT, later, HORIZON_S, TURN).objects is not None
 
 
-def test_a_pair_linked_at_the_last_step_stays_linked_up_to_the_sticky_reach():
+def test_a_pair_merged_at_the_last_step_stays_linked_up_to_the_sticky_reach():
     """Miss points move with the aircraft's own turn: a group that formed and parted at
     alternate steps made the roll rate bang-bang, and the aircraft collided."""
     near_threshold = _pair(31.0, abeam_m=10.0)  # 62 m apart, reach 60: a is a threat
     assert merge_threats(AIRCRAFT, near_threshold, HORIZON_S, TURN).objects is None
-    links = frozenset({("a", "b")})
-    assert merge_threats(AIRCRAFT, near_threshold, HORIZON_S, TURN, links).objects is not None
+    before = (frozenset({"a", "b"}),)
+    assert merge_threats(AIRCRAFT, near_threshold, HORIZON_S, TURN, before).objects is not None
     beyond = _pair(STICKY_REACH * RADIUS_M + 0.5, abeam_m=10.0)
-    assert merge_threats(AIRCRAFT, beyond, HORIZON_S, TURN, links).objects is None
+    assert merge_threats(AIRCRAFT, beyond, HORIZON_S, TURN, before).objects is None
 
 
 @pytest.mark.parametrize("seed", range(40))

@@ -30,8 +30,8 @@ main filter's rows stay one per object: safety is still judged on every member.
 - Two intruders abreast at different speeds meet the aircraft at different times,
   but their miss vectors still straddle it: they merge (the first version merged
   only spheres that overlapped in space, and missed them).
-- A pair that linked at the last step stays linked until its disks are
-  :data:`STICKY_REACH` times their reach apart: miss vectors move with the
+- Two objects merged into one group at the last step stay linked until their disks
+  are :data:`STICKY_REACH` times their reach apart: miss vectors move with the
   aircraft's own turn, and a group that formed and parted at alternate steps at the
   threshold made the roll rate bang-bang and the aircraft collide (the re-audit).
 - Towers (cylinders) are not merged, and nor is a group whose merged sphere the
@@ -58,7 +58,7 @@ from rta.barriers.relative import ObjectSet, row_dot
 
 __all__ = ["STICKY_REACH", "Merge", "TurnPerformance", "merge_threats"]
 
-#: A pair linked at the last step stays linked up to this multiple of ``r_i + r_j``.
+#: Two objects of one group at the last step stay linked up to this multiple of ``r_i + r_j``.
 STICKY_REACH = 1.25
 _MIN_CLOSING_SQ = 1e-12
 _G_MPS2 = 9.81
@@ -96,16 +96,15 @@ class Merge(NamedTuple):
     objects : ObjectSet or None
         The objects for the kinematic reference, each group as one sphere at the
         place of its soonest member (named ``"a+b+..."``); None when no group formed.
-    links : frozenset of tuple of str
-        The linked pairs of object names (each pair in sorted order) of the groups
-        merged, for the next step's :data:`STICKY_REACH`.
+    groups : tuple of frozenset of str
+        The names of each group merged, for the next step's :data:`STICKY_REACH`.
     """
 
     objects: ObjectSet | None
-    links: frozenset[tuple[str, str]]
+    groups: tuple[frozenset[str], ...]
 
 
-_NONE = Merge(None, frozenset())
+_NONE = Merge(None, ())
 
 
 def merge_threats(
@@ -113,7 +112,7 @@ def merge_threats(
     objects: ObjectSet,
     horizon_s: float,
     turn: TurnPerformance,
-    links_before: frozenset[tuple[str, str]] = frozenset(),
+    groups_before: tuple[frozenset[str], ...] = (),
 ) -> Merge:
     """``objects`` with every group of threats with no gap between them as one sphere.
 
@@ -127,8 +126,8 @@ def merge_threats(
         Latest closest approach considered (s): ``rta.horizon_s``.
     turn : TurnPerformance
         How fast the aircraft can move its miss point sideways.
-    links_before : frozenset of tuple of str
-        :attr:`Merge.links` of the last step.
+    groups_before : tuple of frozenset of str
+        :attr:`Merge.groups` of the last step.
     """
     if len(objects) < 2:
         return _NONE
@@ -145,44 +144,34 @@ def merge_threats(
     apart_sq = (apart * apart).sum(axis=2)
     reach_sq = (radius[:, None] + radius[None, :]) ** 2
     linked = apart_sq < reach_sq
-    if links_before:
-        index = {name: i for i, name in enumerate(objects.names)}
-        for a, b in links_before:
-            i, j = index.get(a), index.get(b)
-            if (
-                i is not None
-                and j is not None
-                and apart_sq[i, j] < STICKY_REACH**2 * reach_sq[i, j]
-            ):
-                linked[i, j] = linked[j, i] = True
+    names = objects.names
+    # the group each object was merged into at the last step, -1 for none
+    before = np.full(len(objects), -1)
+    if groups_before:
+        group_of = {name: k for k, group in enumerate(groups_before) for name in group}
+        before = np.array([group_of.get(name, -1) for name in names])
+        together = (before[:, None] == before[None, :]) & (before[:, None] >= 0)
+        linked |= together & (apart_sq < STICKY_REACH**2 * reach_sq)
     linked &= sphere[:, None] & sphere[None, :]
     np.fill_diagonal(linked, False)
     if not linked.any():
         return _NONE
-    names = objects.names
-    groups, links = [], set()
+    out, merged_names = [], []
     for group in _connected_groups(linked):
         if len(group) > 1 and threat[group].any():
             merged = _merged_sphere(aircraft, objects, group, miss, v, closest_s)
-            pairs = {
-                _pair(names[i], names[j]) for i in group for j in group if i < j and linked[i, j]
-            }
+            held = before[group][before[group] >= 0]
             if merged is not None and (
-                pairs & links_before
+                len(held) > len(set(held.tolist()))  # two members were one group before
                 or float(closest_s[group].mean()) >= turn.time_to_move_s(merged.radius_m[0])
             ):
-                groups.append(merged)
-                links |= pairs
+                out.append(merged)
+                merged_names.append(frozenset(names[i] for i in group))
                 continue
-        groups.extend(objects.take(np.array([i])) for i in group)
-    if len(groups) == len(objects):
+        out.extend(objects.take(np.array([i])) for i in group)
+    if not merged_names:
         return _NONE
-    return Merge(ObjectSet.concat(groups), frozenset(links))
-
-
-def _pair(a: str, b: str) -> tuple[str, str]:
-    """A link's key, the same whichever object comes first in the step's order."""
-    return (a, b) if a <= b else (b, a)
+    return Merge(ObjectSet.concat(out), tuple(merged_names))
 
 
 def _connected_groups(linked: np.ndarray) -> list[np.ndarray]:

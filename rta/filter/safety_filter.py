@@ -212,8 +212,8 @@ class SafetyFilter:
             max_obstacle_rows=s.max_barriers,
         )
         self._last_reference: tuple[float, float] | None = None
-        #: Pairs of objects the safe reference saw as one at the last step (.clusters).
-        self._links: frozenset[tuple[str, str]] = frozenset()
+        #: The groups of objects the safe reference saw as one at the last step (.clusters).
+        self._groups: tuple[frozenset[str], ...] = ()
         self._turn = TurnPerformance(s.envelope.bank_rad, float(s.u_max[1]))
         self._largest_input = np.maximum(np.abs(s.u_min), np.abs(s.u_max))
         self._gammas = StackedGains(s.gamma, s.max_barriers, s.envelope.row_gammas())
@@ -342,27 +342,21 @@ class SafetyFilter:
         that a merge, once made, lasts while its members stay linked). Where the rows
         can hold, each object's own nearest way out is kept, which a merged sphere,
         larger than its members, would overrule (a pair 58 m apart that a 7 m climb
-        cleared was merged into a 60 m turn). Not when ``rta.max_barriers`` left objects
-        out of this step: a group made of what the cut kept changed with it from step to
-        step (with 2 of a wall of five, 0.4 m of a 13.5 m margin against 8.2 m unmerged).
-        Both QPs' time is counted.
+        cleared was merged into a 60 m turn). Both QPs' time is counted.
         """
-        policy = self.settings.policy
-        merges = policy.merges_threats and not selection.dropped
-        if not merges:
-            self._links = frozenset()
+        merges = self.settings.policy.merges_threats
         own = None
-        if not merges or not self._links:
+        if not merges or not self._groups:
             own = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
             if not merges or not own.infeasible:
                 return own
         merge = merge_threats(
-            aircraft, selection.objects, self.settings.horizon_s, self._turn, self._links
+            aircraft, selection.objects, self.settings.horizon_s, self._turn, self._groups
         )
-        self._links = merge.links
+        self._groups = merge.groups
         if merge.objects is None:
             return own or self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
-        rows = policy.barrier.evaluate(aircraft, merge.objects).kinematic()
+        rows = self.settings.policy.barrier.evaluate(aircraft, merge.objects).kinematic()
         merged = self._kinematic.solve(aircraft, rows, w_des)
         if own is None:
             return merged
