@@ -257,12 +257,14 @@ class _Reopening(_StreamTransport):
             if isinstance(exc, EndpointError) and starting:
                 raise
             self.counters["reconnect_failed"] += 1
+            # an EndpointError's text already starts with the URL
+            why = (
+                str(exc)
+                if isinstance(exc, EndpointError)
+                else f"{self.url.text}: {self._failure(exc)}"
+            )
             self.log.warning(
-                "reconnect_failed",
-                "%s: %s; trying again every %.3g s",
-                self.url.text,
-                str(exc) if isinstance(exc, EndpointError) else self._failure(exc),
-                self.reconnect_interval_s,
+                "reconnect_failed", "%s; trying again every %.3g s", why, self.reconnect_interval_s
             )
             return
         self._attach(io, name)

@@ -150,6 +150,12 @@ def _short_names(row_names: Iterable[str], room: int) -> str:
     return f"+{len(names)}" if names else ""
 
 
+def _with_wire_rounding(low: float, high: float) -> tuple[float, float, float, float]:
+    """An input's bounds widened by the wire's float32 rounding, then the bounds themselves."""
+    slack = _FLOAT32_ROUNDING * max(abs(low), abs(high))
+    return low - slack, high + slack, low, high
+
+
 class RTACore:
     """The RTA's message handling for one aircraft.
 
@@ -204,7 +210,8 @@ class RTACore:
         self._stamp_refusals = 0  # setpoints refused for their stamps since one was taken
         self._echo = EchoCheck(*mission.vehicle.input_box())
         self._input_box = tuple(
-            zip(*(b.tolist() for b in mission.vehicle.input_box()), strict=True)
+            _with_wire_rounding(low, high)
+            for low, high in zip(*(b.tolist() for b in mission.vehicle.input_box()), strict=True)
         )
         self._slow_streams = SlowStreams(mission.rta.stale_after_s)
         self._last_infeasible_ms: int | None = None
@@ -588,11 +595,10 @@ class RTACore:
         deg/s) is not beyond it.
         """
         parts = []
-        for name, value, (low, high) in zip(
+        for name, value, (lowest, highest, low, high) in zip(
             _INPUT_NAMES, u_des.tolist(), self._input_box, strict=True
         ):
-            slack = _FLOAT32_ROUNDING * max(abs(low), abs(high))
-            if not low - slack <= value <= high + slack:
+            if not lowest <= value <= highest:
                 parts.append(f"{name} {value:.4g} outside [{low:.4g}, {high:.4g}]")
         return ", ".join(parts)
 

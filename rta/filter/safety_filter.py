@@ -355,7 +355,9 @@ class SafetyFilter:
         )
         self._groups = merge.groups
         if merge.objects is None:
-            return own or self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
+            if own is None:  # a held merge that ended: the objects' own rows after all
+                own = self._kinematic.solve(aircraft, obstacles.kinematic(), w_des)
+            return own
         rows = self.settings.policy.barrier.evaluate(aircraft, merge.objects).kinematic()
         merged = self._kinematic.solve(aircraft, rows, w_des)
         if own is None:
